@@ -1,0 +1,10 @@
+"""contactbench: a benchmark and dataset suite for contact-rich manipulation."""
+
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("contactbench")
+except PackageNotFoundError:  # running from a source tree without installing
+    __version__ = "0.0.0+unknown"
+
+__all__ = ["__version__"]
