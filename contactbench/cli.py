@@ -16,7 +16,8 @@ app = typer.Typer(help="contactbench: contact-rich manipulation benchmark.",
                   no_args_is_help=True, add_completion=False)
 bench_app = typer.Typer(help="Speed and quality benchmarks.", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
-console = Console()
+# Tables stay readable when piped (rich falls back to 80 columns otherwise).
+console = Console(width=None if Console().is_terminal else 120)
 
 
 def _version(value: bool) -> None:
@@ -83,22 +84,23 @@ def bench_geometry(
             progress.update(task, description="speed figures")
             result = gb.speed_benchmark(repeats=repeats)
 
-    table = Table(title="Asset library: point clouds and SDFs")
-    for col in ("asset", "kind", "faces", "extents mm", "cloud pts @ mm", "SDF corners @ mm",
-                "SDF build s", "max |err| mm"):
-        table.add_column(col, justify="left" if col in ("asset", "kind") else "right")
+    table = Table(title="Asset library: point clouds and SDFs (SDF error vs trimesh's exact "
+                        "distance, within 5 mm of the surface)")
+    for col in ("asset", "faces", "size mm", "cloud pts @ mm", "SDF corners @ mm", "build s",
+                "err p50 / max mm"):
+        table.add_column(col, justify="left" if col == "asset" else "right", no_wrap=True)
     for r in rows:
-        table.add_row(r.name, r.kind, f"{r.faces:,}", " x ".join(f"{e:.1f}" for e in r.extents_mm),
+        table.add_row(r.name, f"{r.faces:,}", "x".join(f"{e:.0f}" for e in r.extents_mm),
                       f"{r.cloud_points:,} @ {r.cloud_resolution_mm:.2g}",
                       f"{r.sdf_corners:,} @ {r.sdf_resolution_mm:.2g}", f"{r.sdf_build_s:.2f}",
-                      f"{r.sdf_max_err_mm:.3f}")
+                      f"{r.sdf_median_err_mm:.3f} / {r.sdf_max_err_mm:.3f}")
     console.print(table)
     if result is not None:
         st = Table(title="Geometry speed (one core), each against a reference in the same run")
         for col in ("figure", "contactbench", "reference", "ratio", "floor"):
             st.add_column(col, justify="left" if col == "figure" else "right")
-        st.add_row(f"sdf_build_s ({result.sdf_build_faces:,} faces, 2 mm, "
-                   f"{result.sdf_build_corners:,} corners)", f"{result.sdf_build_s:.2f} s",
+        st.add_row(f"sdf_build_s ({result.sdf_build_faces:,} faces, 2 mm)",
+                   f"{result.sdf_build_s:.2f} s",
                    f"{result.sdf_build_reference_s:.1f} s (trimesh, extrapolated)",
                    f"{result.sdf_build_reference_s / result.sdf_build_s:.0f}x faster", "")
         st.add_row("query_points_per_s (value + gradient, 1M pts)",

@@ -1,5 +1,9 @@
 """Compiled inner loops for SDF queries and point-cloud sampling (numba, one core).
 
+SDF kernels take the packed grid (nx, ny, nz, 4) float32 of [value, gx, gy,
+gz] per corner, so one corner is one 16-byte load (random queries are bound
+by memory latency).
+
 Private: the public, validated entry points are in :mod:`sdf`, :mod:`queries`
 and :mod:`pointcloud`. Every kernel here assumes its inputs were checked
 (finite, contiguous, right dtypes and shapes).
@@ -10,44 +14,24 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# Fast-math without the no-NaN / no-inf assumptions: the arg-min starts at inf.
+_FAST = {"nsz", "arcp", "contract", "afn", "reassoc"}
 
-@njit(cache=True, inline="always")
-def _locate(u: float, n: int) -> tuple[int, float]:
-    # Clamp to the last full cell so the upper corner index stays in range.
-    i = int(np.floor(u))
-    if i < 0:
-        i = 0
-    elif i > n - 2:
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _cell(u, n):
+    i = int(u)
+    if i > n - 2:
         i = n - 2
-    f = u - i
-    return i, f
+    return i, u - i
 
 
-@njit(cache=True)
-def _sample_one(values, grads, ox, oy, oz, h, encloses, x, y, z, want_grad, g_out):
-    """Trilinear value (and interpolated stored gradient) at one world point.
-
-    Outside the grid the point is clamped to the box (p_c, d = |p - p_c|) and
-    the value is a lower bound on the true distance, since the SDF is
-    1-Lipschitz: v(p_c) - d, raised to d when the solid lies inside the box
-    (``encloses``). The gradient is then the outward box direction if the box
-    encloses the solid, else the gradient at p_c.
-    """
-    nx, ny, nz = values.shape
-    inv = 1.0 / h
-    hx = (nx - 1) * h
-    hy = (ny - 1) * h
-    hz = (nz - 1) * h
-    cx = min(max(x - ox, 0.0), hx)
-    cy = min(max(y - oy, 0.0), hy)
-    cz = min(max(z - oz, 0.0), hz)
-    ex = (x - ox) - cx
-    ey = (y - oy) - cy
-    ez = (z - oz) - cz
-    d2 = ex * ex + ey * ey + ez * ez
-    i, fx = _locate(cx * inv, nx)
-    j, fy = _locate(cy * inv, ny)
-    k, fz = _locate(cz * inv, nz)
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _interp(grid, u, v, w, want_grad):
+    """Trilinear [value, gx, gy, gz] at grid coordinates inside [0, n - 1]."""
+    i, fx = _cell(u, grid.shape[0])
+    j, fy = _cell(v, grid.shape[1])
+    k, fz = _cell(w, grid.shape[2])
     gx0 = 1.0 - fx
     gy0 = 1.0 - fy
     gz0 = 1.0 - fz
@@ -59,50 +43,79 @@ def _sample_one(values, grads, ox, oy, oz, h, encloses, x, y, z, want_grad, g_ou
     w101 = fx * gy0 * fz
     w011 = gx0 * fy * fz
     w111 = fx * fy * fz
-    v = (w000 * values[i, j, k] + w100 * values[i + 1, j, k]
-         + w010 * values[i, j + 1, k] + w110 * values[i + 1, j + 1, k]
-         + w001 * values[i, j, k + 1] + w101 * values[i + 1, j, k + 1]
-         + w011 * values[i, j + 1, k + 1] + w111 * values[i + 1, j + 1, k + 1])
-    outside = d2 > 0.0
-    if outside:
-        d = np.sqrt(d2)
-        v = max(d, v - d) if encloses else v - d
+    out0 = (w000 * grid[i, j, k, 0] + w100 * grid[i + 1, j, k, 0]
+            + w010 * grid[i, j + 1, k, 0] + w110 * grid[i + 1, j + 1, k, 0]
+            + w001 * grid[i, j, k + 1, 0] + w101 * grid[i + 1, j, k + 1, 0]
+            + w011 * grid[i, j + 1, k + 1, 0] + w111 * grid[i + 1, j + 1, k + 1, 0])
+    if not want_grad:
+        return out0, 0.0, 0.0, 0.0
+    out1 = (w000 * grid[i, j, k, 1] + w100 * grid[i + 1, j, k, 1]
+            + w010 * grid[i, j + 1, k, 1] + w110 * grid[i + 1, j + 1, k, 1]
+            + w001 * grid[i, j, k + 1, 1] + w101 * grid[i + 1, j, k + 1, 1]
+            + w011 * grid[i, j + 1, k + 1, 1] + w111 * grid[i + 1, j + 1, k + 1, 1])
+    out2 = (w000 * grid[i, j, k, 2] + w100 * grid[i + 1, j, k, 2]
+            + w010 * grid[i, j + 1, k, 2] + w110 * grid[i + 1, j + 1, k, 2]
+            + w001 * grid[i, j, k + 1, 2] + w101 * grid[i + 1, j, k + 1, 2]
+            + w011 * grid[i, j + 1, k + 1, 2] + w111 * grid[i + 1, j + 1, k + 1, 2])
+    out3 = (w000 * grid[i, j, k, 3] + w100 * grid[i + 1, j, k, 3]
+            + w010 * grid[i, j + 1, k, 3] + w110 * grid[i + 1, j + 1, k, 3]
+            + w001 * grid[i, j, k + 1, 3] + w101 * grid[i + 1, j, k + 1, 3]
+            + w011 * grid[i, j + 1, k + 1, 3] + w111 * grid[i + 1, j + 1, k + 1, 3])
+    return out0, out1, out2, out3
+
+
+@njit(cache=True, inline="always", fastmath=_FAST)
+def _sample(grid, ox, oy, oz, h, inv, encloses, x, y, z, want_grad):
+    """Trilinear [value, gx, gy, gz] at one point.
+
+    Outside the grid the point is clamped to the box (p_c, d = |p - p_c|) and
+    the value is a lower bound on the true distance, since the SDF is
+    1-Lipschitz: v(p_c) - d, raised to d when the solid lies inside the box
+    (``encloses``). The gradient is then the outward box direction if the box
+    encloses the solid, else the gradient at p_c.
+    """
+    u = (x - ox) * inv
+    v = (y - oy) * inv
+    w = (z - oz) * inv
+    # Branch-free clamping keeps the common inside case fast (measured 2x).
+    cu = min(max(u, 0.0), grid.shape[0] - 1.0)
+    cv = min(max(v, 0.0), grid.shape[1] - 1.0)
+    cw = min(max(w, 0.0), grid.shape[2] - 1.0)
+    val, gx, gy, gz = _interp(grid, cu, cv, cw, want_grad)
+    eu = u - cu
+    ev = v - cv
+    ew = w - cw
+    e2 = eu * eu + ev * ev + ew * ew
+    if e2 > 0.0:
+        e = np.sqrt(e2)
+        d = e * h
         if encloses:
-            if want_grad:
-                g_out[0] = ex / d
-                g_out[1] = ey / d
-                g_out[2] = ez / d
-            return v
-    if want_grad:
-        for c in range(3):
-            g_out[c] = (w000 * grads[i, j, k, c] + w100 * grads[i + 1, j, k, c]
-                        + w010 * grads[i, j + 1, k, c] + w110 * grads[i + 1, j + 1, k, c]
-                        + w001 * grads[i, j, k + 1, c] + w101 * grads[i + 1, j, k + 1, c]
-                        + w011 * grads[i, j + 1, k + 1, c]
-                        + w111 * grads[i + 1, j + 1, k + 1, c])
-    return v
+            return max(d, val - d), eu / e, ev / e, ew / e
+        return val - d, gx, gy, gz
+    return val, gx, gy, gz
 
 
-@njit(cache=True)
-def trilinear(values, grads, origin, h, encloses, points, want_grad):
+@njit(cache=True, fastmath=_FAST)
+def trilinear(grid, origin, h, encloses, points, want_grad):
     """Values (N,) and gradients (N, 3) (zeros if not wanted) at world points (N, 3)."""
     n = points.shape[0]
     out_v = np.empty(n)
     out_g = np.zeros((n, 3)) if want_grad else np.zeros((0, 3))
-    g = np.zeros(3)
     ox, oy, oz = origin[0], origin[1], origin[2]
+    inv = 1.0 / h
     for p in range(n):
-        out_v[p] = _sample_one(values, grads, ox, oy, oz, h, encloses,
-                               points[p, 0], points[p, 1], points[p, 2], want_grad, g)
+        v, gx, gy, gz = _sample(grid, ox, oy, oz, h, inv, encloses,
+                                points[p, 0], points[p, 1], points[p, 2], want_grad)
+        out_v[p] = v
         if want_grad:
-            out_g[p, 0] = g[0]
-            out_g[p, 1] = g[1]
-            out_g[p, 2] = g[2]
+            out_g[p, 0] = gx
+            out_g[p, 1] = gy
+            out_g[p, 2] = gz
     return out_v, out_g
 
 
-@njit(cache=True)
-def min_over_poses(values, grads, origin, h, encloses, points, rotations, translations):
+@njit(cache=True, fastmath=_FAST)
+def min_over_poses(grid, origin, h, encloses, points, rotations, translations):
     """Per pose, the minimum SDF value over transformed points and its arg-min.
 
     points: (N, 3) object frame; rotations: (T, 3, 3); translations: (T, 3),
@@ -115,8 +128,8 @@ def min_over_poses(values, grads, origin, h, encloses, points, rotations, transl
     idx = np.empty(t_count, dtype=np.int64)
     world = np.empty((t_count, 3))
     grad = np.empty((t_count, 3))
-    g = np.zeros(3)
     ox, oy, oz = origin[0], origin[1], origin[2]
+    inv = 1.0 / h
     for t in range(t_count):
         r = rotations[t]
         tx, ty, tz = translations[t, 0], translations[t, 1], translations[t, 2]
@@ -127,7 +140,7 @@ def min_over_poses(values, grads, origin, h, encloses, points, rotations, transl
             x = r[0, 0] * px + r[0, 1] * py + r[0, 2] * pz + tx
             y = r[1, 0] * px + r[1, 1] * py + r[1, 2] * pz + ty
             z = r[2, 0] * px + r[2, 1] * py + r[2, 2] * pz + tz
-            v = _sample_one(values, grads, ox, oy, oz, h, encloses, x, y, z, False, g)
+            v = _sample(grid, ox, oy, oz, h, inv, encloses, x, y, z, False)[0]
             if v < best:
                 best = v
                 best_i = p
@@ -135,18 +148,19 @@ def min_over_poses(values, grads, origin, h, encloses, points, rotations, transl
         x = r[0, 0] * px + r[0, 1] * py + r[0, 2] * pz + tx
         y = r[1, 0] * px + r[1, 1] * py + r[1, 2] * pz + ty
         z = r[2, 0] * px + r[2, 1] * py + r[2, 2] * pz + tz
-        dist[t] = _sample_one(values, grads, ox, oy, oz, h, encloses, x, y, z, True, g)
+        v, gx, gy, gz = _sample(grid, ox, oy, oz, h, inv, encloses, x, y, z, True)
+        dist[t] = v
         idx[t] = best_i
         world[t, 0] = x
         world[t, 1] = y
         world[t, 2] = z
-        grad[t, 0] = g[0]
-        grad[t, 1] = g[1]
-        grad[t, 2] = g[2]
+        grad[t, 0] = gx
+        grad[t, 1] = gy
+        grad[t, 2] = gz
     return dist, idx, world, grad
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=_FAST)
 def farthest_point_sampling(points, k, start):
     """Indices (k,) of a greedy farthest-point subset of points (N, 3)."""
     n = points.shape[0]

@@ -127,6 +127,7 @@ class AssetRow:
     sdf_resolution_mm: float
     sdf_corners: int
     sdf_build_s: float
+    sdf_median_err_mm: float
     sdf_max_err_mm: float
 
 
@@ -135,8 +136,10 @@ def asset_table(names: Iterable[str] | None = None, *, seed: int = 0,
                 progress: Callable[[str], None] | None = None) -> list[AssetRow]:
     """Per asset: size, cloud count and SDF build time and accuracy.
 
-    Accuracy: largest |SDF grid - exact| over 2,000 points within 5 mm of the
-    surface, exact from trimesh (an independent implementation).
+    Accuracy: median and largest |SDF grid - exact| over 2,000 points within
+    5 mm of the surface, exact from trimesh (an independent implementation).
+    The largest errors sit at edges and concave corners, where the SDF has a
+    kink inside a cell.
     """
     rows = []
     for name in names if names is not None else list_assets():
@@ -157,13 +160,14 @@ def asset_table(names: Iterable[str] | None = None, *, seed: int = 0,
         probe = cloud.points[pick] + cloud.normals[pick] * rng.uniform(-5e-3, 5e-3,
                                                                        (len(pick), 1))
         exact = trimesh.proximity.signed_distance(mesh, probe)  # positive inside
-        err = float(np.max(np.abs(sdf.value(probe) + exact)))
+        err = np.abs(sdf.value(probe) + exact)
         rows.append(AssetRow(
             name=name, kind=kind, faces=len(mesh.faces),
             extents_mm=tuple(float(x) for x in 1e3 * mesh.extents),
             volume_cm3=float(mesh.volume * 1e6), cloud_points=len(cloud),
             cloud_resolution_mm=cloud_res * 1e3, sdf_resolution_mm=res * 1e3,
-            sdf_corners=int(sdf.values.size), sdf_build_s=build_s, sdf_max_err_mm=err * 1e3))
+            sdf_corners=int(sdf.values.size), sdf_build_s=build_s,
+            sdf_median_err_mm=float(np.median(err)) * 1e3, sdf_max_err_mm=float(err.max()) * 1e3))
     return rows
 
 

@@ -72,7 +72,7 @@ def closest_points(points: np.ndarray, sdf: SDFGrid, poses: np.ndarray) -> Close
     flat = p.reshape(-1, 7)
     rot = np.ascontiguousarray(quat_to_matrix(flat[:, 3:]))
     trans = np.ascontiguousarray(flat[:, :3])
-    dist, idx, world, grad = _kernels.min_over_poses(sdf.values, sdf.gradients, sdf.origin,
+    dist, idx, world, grad = _kernels.min_over_poses(sdf.packed, sdf.origin,
                                                      sdf.resolution, sdf.encloses_solid, pts,
                                                      rot, trans)
     norm = np.linalg.norm(grad, axis=1, keepdims=True)

@@ -53,6 +53,9 @@ class SDFGrid:
         Signed distance at the grid corners, metres, negative inside.
     gradients : (nx, ny, nz, 3) float32
         Spatial gradient of ``values`` at the corners.
+    packed : (nx, ny, nz, 4) float32
+        Set on construction: [value, gx, gy, gz] per corner; ``values`` and
+        ``gradients`` are views into it.
     origin : (3,) float64
         World (or object-frame) position of corner (0, 0, 0).
     resolution : float
@@ -85,8 +88,13 @@ class SDFGrid:
                              f"got {self.resolution!r}")
         if not (np.all(np.isfinite(v)) and np.all(np.isfinite(g))):
             raise ValueError("values and gradients must be finite")
-        object.__setattr__(self, "values", v)
-        object.__setattr__(self, "gradients", g)
+        packed = np.empty((*v.shape, 4), dtype=np.float32)
+        packed[..., 0] = v
+        packed[..., 1:] = g
+        # values and gradients are views into the packed array the kernels read.
+        object.__setattr__(self, "packed", packed)
+        object.__setattr__(self, "values", packed[..., 0])
+        object.__setattr__(self, "gradients", packed[..., 1:])
         object.__setattr__(self, "origin", o)
         object.__setattr__(self, "resolution", float(self.resolution))
         object.__setattr__(self, "encloses_solid", bool(self.encloses_solid))
@@ -120,7 +128,7 @@ class SDFGrid:
             Not normalised. Outside the grid box, see :meth:`value`.
         """
         p = check_points(points)
-        return _kernels.trilinear(self.values, self.gradients, self.origin, self.resolution,
+        return _kernels.trilinear(self.packed, self.origin, self.resolution,
                                   self.encloses_solid, p, True)
 
     def value(self, points: np.ndarray) -> np.ndarray:
@@ -133,7 +141,7 @@ class SDFGrid:
         for a cropped grid. Never NaN.
         """
         p = check_points(points)
-        return _kernels.trilinear(self.values, self.gradients, self.origin, self.resolution,
+        return _kernels.trilinear(self.packed, self.origin, self.resolution,
                                   self.encloses_solid, p, False)[0]
 
     def gradient(self, points: np.ndarray) -> np.ndarray:
