@@ -34,6 +34,12 @@ def main(
     """contactbench: contact-rich manipulation benchmark."""
 
 
+def _fail(message: str) -> None:
+    """Bad input: one clear line on stderr and exit code 2, no traceback."""
+    Console(stderr=True).print(f"[red]error:[/red] {message}")
+    raise typer.Exit(2)
+
+
 def registered_env_ids() -> list[str]:
     """Env ids in Gymnasium's registry under the ``contactbench/`` namespace."""
     import gymnasium
@@ -61,6 +67,8 @@ def bench_geometry(
         help="STOCS-3D assets folder; adds its scanned meshes to the table.")] = None,
     speed: Annotated[bool, typer.Option(help="Run the speed figures.")] = True,
     repeats: Annotated[int, typer.Option(min=1, help="Timing repeats (best is kept).")] = 3,
+    assets: Annotated[str | None, typer.Option(
+        help="Comma-separated asset names for the table (default: the whole library).")] = None,
 ) -> None:
     """SDF build, query and oracle speed, and per-asset SDF accuracy."""
     from rich.progress import Progress
@@ -69,7 +77,9 @@ def bench_geometry(
     from contactbench.geometry.assets import list_assets
 
     names = list_assets()
-    if assets_dir is not None:
+    if assets is not None:
+        names = [n.strip() for n in assets.split(",") if n.strip()]
+    elif assets_dir is not None:
         names += [f"stocs3d:{n}" for n in ("cube", "sphere", "mustard", "drug", "shoe", "tool")]
     with Progress(console=console, transient=True) as progress:
         task = progress.add_task("assets", total=len(names))
@@ -77,8 +87,12 @@ def bench_geometry(
         def step(name: str) -> None:
             progress.update(task, advance=1, description=f"asset {name}")
 
-        rows = gb.asset_table(names, assets_dir=str(assets_dir) if assets_dir else None,
-                              progress=step)
+        try:
+            rows = gb.asset_table(names, assets_dir=str(assets_dir) if assets_dir else None,
+                                  progress=step)
+        except ValueError as exc:
+            progress.stop()
+            _fail(str(exc))
         result = None
         if speed:
             progress.update(task, description="speed figures")

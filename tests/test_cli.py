@@ -1,0 +1,52 @@
+"""The contactbench command: version, env listing and the geometry benchmark."""
+
+from __future__ import annotations
+
+import json
+
+from typer.testing import CliRunner
+
+from contactbench import __version__
+from contactbench.cli import app, registered_env_ids
+
+runner = CliRunner()
+
+
+def test_version():
+    res = runner.invoke(app, ["--version"])
+    assert res.exit_code == 0
+    assert res.stdout.strip() == f"contactbench {__version__}"
+    assert __version__ != "0.0.0+unknown"  # installed, so metadata is found
+
+
+def test_envs_lists_the_registry():
+    res = runner.invoke(app, ["envs"])
+    assert res.exit_code == 0
+    ids = registered_env_ids()
+    if ids:
+        assert res.stdout.split() == ids
+    else:
+        assert "No contactbench environments" in res.stdout
+
+
+def test_bench_geometry_writes_the_figures(tmp_path):
+    out = tmp_path / "g.json"
+    res = runner.invoke(app, ["bench", "geometry", "--json", str(out), "--repeats", "1",
+                              "--assets", "cube,peg_round_8"])
+    assert res.exit_code == 0, res.stdout
+    data = json.loads(out.read_text())
+    for key in ("sdf_build_s", "query_points_per_s", "oracle_70k_11_poses_s", "oracle_70k_sd_s"):
+        assert data[key] > 0
+    assert data["oracle_points"] == 70_000
+    assert data["sdf_build_faces"] >= 10_000
+    assert [a["name"] for a in data["assets"]] == ["cube", "peg_round_8"]
+    # SDF of a cube at 2 mm: exact on faces, kinks at edges stay under a cell.
+    cube = data["assets"][0]
+    assert cube["sdf_median_err_mm"] < 0.05 and cube["sdf_max_err_mm"] < 2.0
+    assert "query_points_per_s" in res.stdout and "cube" in res.stdout
+
+
+def test_bench_geometry_unknown_asset_is_a_clear_error():
+    res = runner.invoke(app, ["bench", "geometry", "--no-speed", "--assets", "nosuchthing"])
+    assert res.exit_code == 2
+    assert "nosuchthing" in res.output and "Traceback" not in res.output
