@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "DISTURBANCE_ORDER",
+    "check_poses",
     "euler_to_quat",
     "identity_pose",
     "make_pose",
@@ -76,6 +77,7 @@ __all__ = [
     "split_pose",
     "transform_points",
     "wrap_angle",
+    "xz_to_se3",
 ]
 
 FloatArray = NDArray[np.float64]
@@ -1132,3 +1134,18 @@ def check_poses(poses: ArrayLike, name: str = "poses") -> FloatArray:
     kernels, so every caller gets the same error messages.
     """
     return _pose_input(poses, name)
+
+
+def xz_to_se3(poses: ArrayLike) -> FloatArray:
+    """Poses in the vertical x-z plane, ``(..., 3) [x, z, theta]``, as SE(3) ``(..., 7)``.
+
+    For planar problems under gravity (2-D STOCS): y is the normal of the
+    plane and ``theta`` turns counter-clockwise seen with x to the right and
+    z up, i.e. a rotation by ``theta`` about **-y**.
+    """
+    p = _batch(poses, "poses", 3, "[x, z, theta]")
+    half = 0.5 * p[..., 2]
+    quat = np.stack([np.zeros_like(half), -np.sin(half), np.zeros_like(half), np.cos(half)],
+                    axis=-1)
+    pos = np.stack([p[..., 0], np.zeros_like(half), p[..., 1]], axis=-1)
+    return np.concatenate([pos, _canonical(quat)], axis=-1)

@@ -311,8 +311,8 @@ class ExchangeProblem(Protocol):
     def poses(self, x: np.ndarray) -> np.ndarray:
         """(T, P) object poses of a variable vector, for the oracle."""
 
-    def build(self, index: IndexSet, k: int) -> None:
-        """Instantiate the finite MPCC P(Y^k) on ``index`` for outer iteration ``k``."""
+    def build(self, index: IndexSet, k: int, x: np.ndarray) -> None:
+        """Instantiate the finite MPCC P(Y^k) on ``index`` at iterate ``x``, iteration ``k``."""
 
     def pack(self, x: np.ndarray, z: list[np.ndarray]) -> np.ndarray:
         """Full NLP vector w from the index-free part x and per-step forces z."""
@@ -421,7 +421,7 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
         for t in range(problem.n_steps):
             z_new[t][: len(z[t])] = z[t]
         index, z = new_index, z_new
-        problem.build(index, k)
+        problem.build(index, k, x)
         w_k = problem.pack(x, z)
         sol = problem.solve(w_k, cfg.inner_cap(k), left)
         if sol.infeasible:
