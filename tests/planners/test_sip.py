@@ -1,0 +1,121 @@
+"""The exchange-method core: index sets, oracles, merit, line search, convergence."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from contactbench.planners import sip
+
+
+def _fake_closest(table):
+    """closest(poses) that reads the answer for pose value p from ``table[p]``."""
+
+    def closest(poses):
+        keys = np.asarray(poses)[..., 0].astype(int)
+        y = np.zeros((*keys.shape, 3))
+        ids = np.zeros(keys.shape, dtype=np.int64)
+        d = np.zeros(keys.shape)
+        for idx in np.ndindex(keys.shape):
+            pid, dist = table[int(keys[idx])]
+            y[idx] = [pid * 0.01, 0, 0]
+            ids[idx] = pid
+            d[idx] = dist
+        return y, ids, d
+
+    return closest
+
+
+def test_index_set_rejects_duplicates_and_keeps_order():
+    s = sip.IndexSet(3)
+    assert s.add(0, np.array([0.0, 0, 0]), 7, d_min=1e-3)
+    assert not s.add(0, np.array([0.0005, 0, 0]), 8, d_min=1e-3)
+    assert s.add(0, np.array([0.002, 0, 0]), 9, d_min=1e-3)
+    assert s.counts().tolist() == [2, 0, 0]
+    assert s.ids[0].tolist() == [7, 9]
+    s.keep(0, np.array([False, True]))
+    assert s.ids[0].tolist() == [9]
+    c = s.copy()
+    c.add(1, np.zeros(3), 1, 1e-3)
+    assert s.total() == 1 and c.total() == 2
+
+
+def test_mvo_adds_each_steps_closest_point_to_every_step():
+    # pose values 0, 1, 2 -> closest points 10, 11 (too far: 0.5 m), 12
+    closest = _fake_closest({0: (10, 0.0), 1: (11, 0.5), 2: (12, 0.001)})
+    poses = np.array([[0.0], [1.0], [2.0]])
+    out = sip.mvo(poses, sip.IndexSet(3), closest, sip.OracleConfig.named("mvo"))
+    for t in range(3):
+        assert sorted(out.ids[t].tolist()) == [10, 12]
+
+
+def test_tamvo_keeps_points_at_their_step_and_smooths_in_time():
+    closest = _fake_closest({0: (10, 0.0), 1: (11, 0.0), 2: (12, 0.0), 3: (13, 0.0)})
+    poses = np.array([[0.0], [1.0], [2.0], [3.0]])
+    plain = sip.tamvo(poses, sip.IndexSet(4), closest, sip.OracleConfig.named("tamvo"))
+    assert [p.tolist() for p in plain.ids] == [[10], [11], [12], [13]]
+    ts = sip.tamvo(poses, sip.IndexSet(4), closest, sip.OracleConfig.named("tamvo+ts"))
+    assert [sorted(p.tolist()) for p in ts.ids] == [[10, 11], [10, 11, 12], [11, 12, 13],
+                                                    [12, 13]]
+
+
+def test_tamvo_spatial_disturbance_adds_points_of_disturbed_poses():
+    # Disturbed poses carry value 100 + k; each maps to its own point.
+    table = {0: (10, 0.0), **{100 + k: (20 + k, 0.005) for k in range(12)}}
+    closest = _fake_closest(table)
+
+    def disturb(poses, n_s):
+        return np.stack([np.full((len(poses), 1), 100.0 + k) for k in range(12)], axis=1)
+
+    out = sip.tamvo(np.array([[0.0]]), sip.IndexSet(1), closest,
+                    sip.OracleConfig.named("tamvo+sd"), disturb)
+    assert sorted(out.ids[0].tolist()) == [10, *range(20, 32)]
+    # Beyond the activity threshold nothing from the disturbances is added.
+    far = sip.OracleConfig.named("tamvo+sd", d_max=0.004)
+    out = sip.tamvo(np.array([[0.0]]), sip.IndexSet(1), closest, far, disturb)
+    assert out.ids[0].tolist() == [10]
+
+
+def test_oracle_names_and_validation():
+    assert sip.OracleConfig.named("TAMVO+SD+TS") == sip.OracleConfig()
+    with pytest.raises(ValueError, match="pass one of"):
+        sip.OracleConfig.named("best")
+    with pytest.raises(ValueError, match="kind"):
+        sip.OracleConfig(kind="greedy")
+
+
+def test_merit_and_penalty():
+    assert sip.merit(1.0, np.array([0.5, -0.25]), 2.0) == pytest.approx(2.5)
+    # eq. 3.6 doubled: mu = 2 * (grad_f . p) / ||v||, floored.
+    assert sip.choose_penalty(3.0, 0.5, floor=1.0) == pytest.approx(12.0)
+    assert sip.choose_penalty(-3.0, 0.5, floor=1.0) == 1.0
+    assert sip.choose_penalty(3.0, 0.0, floor=1.0) == 1.0
+
+
+def test_backtracking_shrinks_until_decrease():
+    calls = []
+
+    def phi(a):
+        calls.append(a)
+        return (a - 0.3) ** 2  # below phi0 = 0.1 once alpha <= 0.616
+
+    res = sip.backtracking(phi, 0.1, shrink=0.8, max_steps=20)
+    assert res.accepted
+    assert res.alpha == pytest.approx(0.8**3)
+    assert calls[:4] == pytest.approx([1.0, 0.8, 0.64, 0.512])
+    fail = sip.backtracking(lambda a: 1.0, 0.0, shrink=0.5, max_steps=3)
+    assert not fail.accepted and fail.alpha == pytest.approx(0.125) and fail.steps == 3
+
+
+def test_convergence_conditions_each_can_fail():
+    ok = sip.ConvergenceTerms(step_norm=1e-5, n_xz=100, comp_gap=1e-4, n_cc=10, balance=1e-4,
+                              n_steps=10, penetration=0.0)
+    tol = sip.Tolerances()
+    assert sip.convergence_failures(ok, tol) == []
+    for field, value, word in [("step_norm", 1.0, "step"), ("comp_gap", 1.0, "complement"),
+                               ("balance", 1.0, "balance"), ("penetration", 1e-2, "penet")]:
+        bad = dataclasses.replace(ok, **{field: value})
+        fails = sip.convergence_failures(bad, tol)
+        assert len(fails) == 1 and fails[0].startswith(word)

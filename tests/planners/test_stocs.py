@@ -1,0 +1,168 @@
+"""STOCS end to end on small problems, and the checker on trajectories it must reject."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import trimesh
+
+from contactbench.geometry import PointCloud, build_sdf, surface_points
+from contactbench.planners import sip
+from contactbench.planners.result import PlanStatus
+from contactbench.planners.stocs import (
+    ManipulatorContact,
+    StocsConfig,
+    StocsProblem,
+    plan,
+)
+from contactbench.planners.stocs_check import check_trajectory
+
+A = 0.05  # cube edge, m
+MASS = 0.1
+
+
+@pytest.fixture(scope="module")
+def floor_sdf():
+    slab = trimesh.creation.box(extents=[0.6, 0.6, 0.1])
+    slab.apply_translation([0, 0, -0.05])
+    return build_sdf(slab, 5e-3, bounds=np.array([[-0.2, -0.2, -0.04], [0.2, 0.2, 0.12]]),
+                     cache=False)
+
+
+def _cube_push(floor_sdf, **overrides) -> StocsProblem:
+    cube = trimesh.creation.box(extents=[A, A, A])
+    cube.apply_translation([0, 0, A / 2])
+    cloud = surface_points(cube, 1e-2, seed=0)
+    contact = ManipulatorContact(
+        points=[[0, -A / 2, 0.035], [-0.008, -A / 2, 0.025], [0.008, -A / 2, 0.025]],
+        normals=[[0, 1, 0]] * 3)
+    args = dict(cloud=cloud, env_sdf=floor_sdf, mass=MASS, com=[0, 0, A / 2],
+                inertia=np.eye(3) * MASS * A * A / 6, mu_env=0.5, mu_mnp=1.0, contact=contact,
+                start=[0, 0, 0, 0, 0, 0, 1], goal=[0, 0.03, 0, 0, 0, 0, 1], knots=6, dt=0.1)
+    args.update(overrides)
+    return StocsProblem(**args)
+
+
+@pytest.fixture(scope="module")
+def cube_result(floor_sdf):
+    prob = _cube_push(floor_sdf)
+    return prob, plan(prob, StocsConfig(exchange=sip.ExchangeConfig(time_limit=120)))
+
+
+def test_cube_push_3d_is_solved_and_checked(cube_result):
+    _, res = cube_result
+    assert res.status is PlanStatus.SUCCESS, res.diagnostics
+    assert res.stats["check_passed"]
+    traj = res.trajectory
+    assert traj.poses.shape == (6, 7)
+    assert np.allclose(traj.poses[-1, :3], [0, 0.03, 0], atol=2e-3)
+    # The manipulator pushes (+y) and the floor carries the weight.
+    total_mnp = traj.manipulator_forces.sum(axis=1)
+    assert np.all(total_mnp[1:, 1] > 0)
+    floor_up = np.array([f[:, 2].sum() for f in traj.contact_forces])
+    assert np.allclose(floor_up + total_mnp[:, 2], MASS * 9.81, atol=1e-2)
+    # Sliding at mu = 0.5: friction opposes the push.
+    moving = [t for t in range(1, 6) if traj.linear_velocity[t, 1] > 1e-3]
+    assert moving
+    for t in moving:
+        assert traj.contact_forces[t][:, 1].sum() < 0
+    assert res.stats["penetration_m"] <= 1e-3
+    assert res.stats["outer_iters"] >= 1 and res.stats["index_points"] > 0
+
+
+def test_same_problem_same_result(floor_sdf, cube_result):
+    _, first = cube_result
+    again = plan(_cube_push(floor_sdf), StocsConfig(exchange=sip.ExchangeConfig(time_limit=120)))
+    assert again.status is first.status
+    assert np.array_equal(again.trajectory.poses, first.trajectory.poses)
+    assert again.stats["outer_iters"] == first.stats["outer_iters"]
+
+
+def test_checker_rejects_a_trajectory_through_the_floor(cube_result):
+    prob, res = cube_result
+    sunk = dataclasses.replace(res.trajectory, poses=res.trajectory.poses.copy())
+    sunk.poses[2:4, 2] -= 0.01
+    rep = check_trajectory(prob, sunk)
+    assert not rep.passed
+    assert rep.max_penetration_m == pytest.approx(0.01, abs=1e-3)
+    assert any(f.startswith("penetration") for f in rep.failures)
+
+
+def test_checker_rejects_a_trajectory_without_balance(cube_result):
+    prob, res = cube_result
+    no_floor = dataclasses.replace(
+        res.trajectory, contact_forces=[np.zeros_like(f) for f in res.trajectory.contact_forces])
+    rep = check_trajectory(prob, no_floor)
+    assert not rep.passed
+    assert rep.balance_residual > 0.5  # the weight, about 1 N, is unsupported
+    assert any(f.startswith("balance") for f in rep.failures)
+
+
+def test_checker_rejects_friction_outside_the_cone(cube_result):
+    prob, res = cube_result
+    forces = [f.copy() for f in res.trajectory.contact_forces]
+    forces[3][:, 0] += 5.0  # large sideways friction, same normal force
+    rep = check_trajectory(prob, dataclasses.replace(res.trajectory, contact_forces=forces))
+    assert rep.cone_violation > 1.0
+    assert any(f.startswith("friction cone") for f in rep.failures)
+
+
+def test_checker_rejects_a_missed_goal(cube_result):
+    prob, res = cube_result
+    short = dataclasses.replace(prob, goal=np.array([0, 0.05, 0, 0, 0, 0, 1.0]))
+    rep = check_trajectory(short, res.trajectory)
+    assert rep.goal_error > 0.015
+    assert any(f.startswith("goal pose") for f in rep.failures)
+
+
+def test_planar_push_2d(floor_sdf):
+    # A 4 cm square in the x-z plane (its contour at y = 0), pushed 3 cm along +x.
+    s = np.linspace(-0.02, 0.02, 9)[:-1]
+    pts, nrm = [], []
+    for side, (n, f) in enumerate([((0, 0, -1), lambda u: (u, 0.0)),
+                                   ((1, 0, 0), lambda u: (0.02, u + 0.02)),
+                                   ((0, 0, 1), lambda u: (-u, 0.04)),
+                                   ((-1, 0, 0), lambda u: (-0.02, 0.02 - u))]):
+        del side
+        for u in s:
+            x, z = f(u)
+            pts.append((x, 0.0, z))
+            nrm.append(n)
+    cloud = PointCloud(np.array(pts), np.array(nrm, dtype=float))
+    prob = StocsProblem(
+        cloud=cloud, env_sdf=floor_sdf, mass=MASS, com=[0, 0, 0.02],
+        inertia=np.eye(3) * MASS * 0.04**2 / 6, mu_env=0.5, mu_mnp=1.0,
+        contact=ManipulatorContact(points=[[-0.02, 0, 0.02]], normals=[[1, 0, 0]]),
+        start=[0.0, 0.0, 0.0], goal=[0.03, 0.0, 0.0], knots=6, dt=0.1, planar=True,
+        friction_edges=2)
+    res = plan(prob, StocsConfig(oracle=sip.OracleConfig(disturbances=(1e-2,)),
+                                 exchange=sip.ExchangeConfig(time_limit=60)))
+    assert res.status is PlanStatus.SUCCESS, res.diagnostics
+    assert np.allclose(res.trajectory.poses[:, 1], 0.0)  # stays in the plane
+    assert res.trajectory.poses[-1, 0] == pytest.approx(0.03, abs=2e-3)
+    assert res.trajectory.manipulator_forces[1:, 0, 0].min() > 0
+
+
+def test_unreachable_goal_returns_a_status_not_an_exception(floor_sdf):
+    # 0.5 m in 0.5 s needs 1 m/s per step with the velocity bound at 0.2 m/s.
+    prob = _cube_push(floor_sdf, goal=[0, 0.5, 0, 0, 0, 0, 1], velocity_max=0.2)
+    res = plan(prob, StocsConfig(exchange=sip.ExchangeConfig(time_limit=30, max_outer=3)))
+    assert res.status in (PlanStatus.INFEASIBLE, PlanStatus.NOT_CONVERGED, PlanStatus.TIMEOUT)
+    assert res.diagnostics
+
+
+def test_time_limit_gives_timeout(floor_sdf):
+    prob = _cube_push(floor_sdf)
+    res = plan(prob, StocsConfig(exchange=sip.ExchangeConfig(time_limit=1e-9)))
+    assert res.status is PlanStatus.TIMEOUT
+
+
+def test_bad_problem_input_raises_value_error(floor_sdf):
+    with pytest.raises(ValueError, match="start must be 7"):
+        _cube_push(floor_sdf, start=[0, 0, 0])
+    with pytest.raises(ValueError, match="dynamics"):
+        _cube_push(floor_sdf, dynamics="fast")
+    with pytest.raises(ValueError, match="manipulator contact"):
+        ManipulatorContact(points=np.zeros((2, 3)), normals=np.ones((3, 3)))
