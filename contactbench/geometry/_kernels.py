@@ -115,12 +115,15 @@ def trilinear(grid, origin, h, encloses, points, want_grad):
 
 
 @njit(cache=True, fastmath=_FAST)
-def min_over_poses(grid, origin, h, encloses, points, rotations, translations):
+def min_over_poses(grid, origin, h, encloses, points, rotations, translations, tie):
     """Per pose, the minimum SDF value over transformed points and its arg-min.
 
     points: (N, 3) object frame; rotations: (T, 3, 3); translations: (T, 3),
-    both mapping object frame to SDF frame. Returns distance (T,), index (T,),
-    world point (T, 3) and unnormalised gradient (T, 3) at the arg-min.
+    both mapping object frame to SDF frame. The arg-min is the lowest index
+    whose value is within ``tie`` of the minimum, so that ties (a flat face
+    on flat ground) resolve to the same point at every pose. Returns the
+    minimum (T,), index (T,), world point (T, 3) and unnormalised gradient
+    (T, 3) at the chosen point.
     """
     t_count = rotations.shape[0]
     n = points.shape[0]
@@ -128,6 +131,7 @@ def min_over_poses(grid, origin, h, encloses, points, rotations, translations):
     idx = np.empty(t_count, dtype=np.int64)
     world = np.empty((t_count, 3))
     grad = np.empty((t_count, 3))
+    vals = np.empty(n)
     ox, oy, oz = origin[0], origin[1], origin[2]
     inv = 1.0 / h
     for t in range(t_count):
@@ -141,15 +145,20 @@ def min_over_poses(grid, origin, h, encloses, points, rotations, translations):
             y = r[1, 0] * px + r[1, 1] * py + r[1, 2] * pz + ty
             z = r[2, 0] * px + r[2, 1] * py + r[2, 2] * pz + tz
             v = _sample(grid, ox, oy, oz, h, inv, encloses, x, y, z, False)[0]
+            vals[p] = v
             if v < best:
                 best = v
                 best_i = p
+        for p in range(best_i):
+            if vals[p] <= best + tie:
+                best_i = p
+                break
         px, py, pz = points[best_i, 0], points[best_i, 1], points[best_i, 2]
         x = r[0, 0] * px + r[0, 1] * py + r[0, 2] * pz + tx
         y = r[1, 0] * px + r[1, 1] * py + r[1, 2] * pz + ty
         z = r[2, 0] * px + r[2, 1] * py + r[2, 2] * pz + tz
         v, gx, gy, gz = _sample(grid, ox, oy, oz, h, inv, encloses, x, y, z, True)
-        dist[t] = v
+        dist[t] = best
         idx[t] = best_i
         world[t, 0] = x
         world[t, 1] = y

@@ -31,7 +31,7 @@ class ClosestPoints:
     distance : (*B,) float64
         Minimum signed distance over the cloud; negative means penetration.
     index : (*B,) int64
-        Arg-min index into the query cloud.
+        Arg-min index into the query cloud (lowest index among ties).
     point : (*B, 3) float64
         The arg-min point, in the cloud's (object) frame.
     point_world : (*B, 3) float64
@@ -48,8 +48,17 @@ class ClosestPoints:
     normal: np.ndarray
 
 
-def closest_points(points: np.ndarray, sdf: SDFGrid, poses: np.ndarray) -> ClosestPoints:
+TIE_M = 1e-6
+"""Points within this of the minimum count as tied; the lowest cloud index wins."""
+
+
+def closest_points(points: np.ndarray, sdf: SDFGrid, poses: np.ndarray, *,
+                   tie: float = TIE_M) -> ClosestPoints:
     """Closest object point to the SDF's solid, for each object pose.
+
+    Ties within ``tie`` metres resolve to the lowest cloud index, so a flat
+    face resting on flat ground gives the same point at every pose instead of
+    whichever one float rounding favours (the planners' oracles rely on it).
 
     Parameters
     ----------
@@ -74,7 +83,7 @@ def closest_points(points: np.ndarray, sdf: SDFGrid, poses: np.ndarray) -> Close
     trans = np.ascontiguousarray(flat[:, :3])
     dist, idx, world, grad = _kernels.min_over_poses(sdf.packed, sdf.origin,
                                                      sdf.resolution, sdf.encloses_solid, pts,
-                                                     rot, trans)
+                                                     rot, trans, float(tie))
     norm = np.linalg.norm(grad, axis=1, keepdims=True)
     normal = np.divide(grad, norm, out=np.zeros_like(grad), where=norm > 1e-12)
     return ClosestPoints(distance=dist.reshape(batch), index=idx.reshape(batch),

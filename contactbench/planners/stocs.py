@@ -223,6 +223,7 @@ class StocsConfig:
     complementarity: ComplementaritySchedule = field(default_factory=ComplementaritySchedule)
     check: CheckTolerances = field(default_factory=CheckTolerances)
     ipopt_tol: float = 1e-6
+    ipopt_extra: dict = field(default_factory=dict)
     # f(q, v, u, z) of eq. 4.7a. STOCS-3D solves a pure feasibility problem
     # (f = 0); with IPOPT that leaves the forces of redundant contacts (and
     # the speed profile) free, each inner solve lands elsewhere, and the step
@@ -542,6 +543,7 @@ class StocsNLP:
         return {"ipopt.print_level": 5 if self.cfg.verbose else 0, "print_time": False,
                 "ipopt.sb": "yes", "ipopt.tol": self.cfg.ipopt_tol,
                 "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive",
+                **self.cfg.ipopt_extra,
                 "ipopt.max_cpu_time": max(float(time_left), 1.0)}
 
     def _bounds(self, lay: _Layout, index: sip.IndexSet) -> tuple[np.ndarray, np.ndarray]:
@@ -594,6 +596,32 @@ class StocsNLP:
             w=np.asarray(out["x"]).ravel(), success=bool(st.get("success", False)),
             infeasible=status == "Infeasible_Problem_Detected",
             iterations=int(st.get("iter_count", 0)), message=status)
+
+    def step_norm(self, w0: np.ndarray, w1: np.ndarray) -> float:
+        """||[dx, dz]|| with dz measured on the contact force vectors.
+
+        The edge coefficients of a polyhedral cone are not unique (a sticking
+        contact's force can be split over its edges in many ways), and IPOPT
+        flips between such splits from one outer iteration to the next
+        (measured on the cube push: edge forces swapping 0.13 N while the net
+        force stays put), so condition 1 uses the physical forces instead.
+        """
+        lay = self._built["layout"]
+        dx = np.linalg.norm(w1[: lay.mnp.stop] - w0[: lay.mnp.stop])
+        df = [self._env_forces(w1, t) - self._env_forces(w0, t) for t in range(self.n_steps)]
+        return float(np.sqrt(dx**2 + sum(float(np.sum(f * f)) for f in df)))
+
+    def _env_forces(self, w: np.ndarray, t: int) -> np.ndarray:
+        """(M_t, 3) world contact forces of knot t in the frames the NLP was built with."""
+        b = self._built
+        blk = w[b["layout"].env[t]].reshape(-1, 2 + self.d)
+        start = int(sum(b["index"].counts()[:t]))
+        out = np.zeros((len(blk), 3))
+        for i in range(len(blk)):
+            n0, t1, t2 = b["bases"][start + i]
+            out[i] = blk[i, 0] * n0 + sum(blk[i, 1 + j] * (a * t1 + c * t2)
+                                          for j, (a, c) in enumerate(self.edges))
+        return out
 
     def objective(self, w: np.ndarray) -> float:
         return float(self._built["f"](w))
@@ -650,19 +678,8 @@ class StocsNLP:
         for j in range(K):
             dirs = np.stack([cn[j]] + [a * ct[j][0] + b * ct[j][1] for a, b in self.edges])
             m_force[:, j] = np.einsum("nij,nj->ni", rots, mnp[:, j] @ dirs)
-        c_pts, c_force = [], []
-        bases = iter(self._built["bases"])
-        for t in range(N):
-            y = index.points[t]
-            blk = w[lay.env[t]].reshape(-1, 2 + d)
-            f = np.zeros((len(y), 3))
-            for i in range(len(y)):
-                # Forces are expressed in the contact frames the NLP was built with.
-                n0, t1, t2 = next(bases)
-                f[i] = blk[i, 0] * n0 + sum(blk[i, 1 + j] * (a * t1 + b * t2)
-                                            for j, (a, b) in enumerate(self.edges))
-            c_pts.append(y.copy())
-            c_force.append(f)
+        c_pts = [index.points[t].copy() for t in range(N)]
+        c_force = [self._env_forces(w, t) for t in range(N)]
         return StocsTrajectory(times=np.arange(N) * p.dt, poses=poses, linear_velocity=lin,
                                angular_velocity=ang, manipulator_points=m_pts,
                                manipulator_forces=m_force, contact_points=c_pts,

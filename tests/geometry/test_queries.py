@@ -45,13 +45,24 @@ def test_closest_points_match_brute_force(slab, cube_cloud):
         world = transform_points(pose, cube_cloud.points)
         vals = sdf.value(world)
         assert res.distance[t] == pytest.approx(vals.min(), abs=1e-12)
-        assert vals[res.index[t]] == pytest.approx(vals.min(), abs=1e-12)
+        # The chosen point is the lowest index within the tie tolerance.
+        assert res.index[t] == np.flatnonzero(vals <= vals.min() + 1e-6)[0]
         assert np.allclose(res.point[t], cube_cloud.points[res.index[t]])
         assert np.allclose(res.point_world[t], world[res.index[t]])
         # The slab's top is the nearest face for these poses: the normal is +z,
         # and the minimum is the lowest point's height above z = 0.
         assert np.allclose(res.normal[t], [0, 0, 1], atol=1e-6)
         assert res.distance[t] == pytest.approx(world[:, 2].min(), abs=1e-5)
+
+
+def test_ties_resolve_to_the_same_point_at_every_pose(slab, cube_cloud):
+    _, sdf = slab
+    poses = np.zeros((5, 7))
+    poses[:, 1] = np.linspace(0, 0.04, 5)  # sliding flat on the floor
+    poses[:, 6] = 1.0
+    res = closest_points(cube_cloud.points, sdf, poses)
+    assert len(set(res.index.tolist())) == 1
+    assert cube_cloud.points[res.index[0], 2] == pytest.approx(-0.02)
 
 
 def test_single_pose_gives_scalar_batch(slab, cube_cloud):
