@@ -393,6 +393,12 @@ class IterationRecord:
     merit: float
     failures: list[str]
     time_s: float
+    # Where the iteration's time went (s): oracle queries, NLP set-up, the NLP
+    # solver, and the line search with its full-geometry merit evaluations.
+    oracle_s: float = 0.0
+    setup_s: float = 0.0
+    solve_s: float = 0.0
+    line_search_s: float = 0.0
 
 
 @dataclass
@@ -425,8 +431,10 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
             return ExchangeOutcome(PlanStatus.TIMEOUT, w, index, history,
                                    f"time limit {cfg.time_limit:.0f} s reached after {k} "
                                    "outer iterations")
+        t_it = time.perf_counter()
         new_index = oracle(problem.poses(x), index)
         added = new_index.total() - index.total()
+        t_or = time.perf_counter()
         # Warm start: kept points keep their forces, new points start at 0.
         z_new = problem.zero_forces(new_index)
         for t in range(problem.n_steps):
@@ -434,7 +442,9 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
         index, z = new_index, z_new
         problem.build(index, k, x)
         w_k = problem.pack(x, z)
+        t_bd = time.perf_counter()
         sol = problem.solve(w_k, cfg.inner_cap(k), left)
+        t_sv = time.perf_counter()
         if sol.infeasible:
             return ExchangeOutcome(PlanStatus.INFEASIBLE, w_k, index, history,
                                    f"inner problem infeasible at outer iteration {k}: "
@@ -452,13 +462,16 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
                               mean_index_per_step=float(index.counts().mean()),
                               inner_iterations=sol.iterations, inner_success=sol.success,
                               alpha=ls.alpha, accepted=ls.accepted, merit=ls.merit,
-                              failures=fails, time_s=time.perf_counter() - t0)
+                              failures=fails, time_s=time.perf_counter() - t0,
+                              oracle_s=t_or - t_it, setup_s=t_bd - t_or, solve_s=t_sv - t_bd,
+                              line_search_s=time.perf_counter() - t_sv)
         history.append(rec)
         if progress is not None:
             progress(rec)
         if not fails:
             return ExchangeOutcome(PlanStatus.SUCCESS, w, index, history, "converged")
-        if cfg.stable_index_stop and added == 0 and all(f.startswith("step") for f in fails):
+        if (cfg.stable_index_stop and added == 0 and sol.success
+                and all(f.startswith("step") for f in fails)):
             # Conditions 2-4 hold and the oracle found nothing new on the full
             # geometry: the semi-infinite problem is solved; only the step has
             # not settled (see ExchangeConfig.stable_index_stop).
