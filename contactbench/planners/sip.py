@@ -375,6 +375,11 @@ class ExchangeConfig:
     # against 0.14 after 20 iterations, measured); SNOPT, which STOCS-3D uses,
     # stays at a vertex instead.
     stable_index_stop: bool = True
+    # Alg. 4.1 returns INFEASIBLE as soon as P_k is infeasible. IPOPT's
+    # verdict is local (a point of least infeasibility, no certificate), and
+    # P_k changes with the index set, so by default the loop goes on as
+    # STOCS-3D does and INFEASIBLE is reported only if the last P_k was.
+    stop_on_infeasible: bool = False
 
     def inner_cap(self, k: int) -> int:
         base, slope, cap = self.inner_iters
@@ -421,6 +426,7 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
     """
     t0 = time.perf_counter()
     index = IndexSet(problem.n_steps)
+    last_infeasible = False
     x = problem.initial_guess()
     z = problem.zero_forces(index)
     history: list[IterationRecord] = []
@@ -445,7 +451,8 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
         t_bd = time.perf_counter()
         sol = problem.solve(w_k, cfg.inner_cap(k), left)
         t_sv = time.perf_counter()
-        if sol.infeasible:
+        last_infeasible = sol.infeasible
+        if sol.infeasible and cfg.stop_on_infeasible:
             return ExchangeOutcome(PlanStatus.INFEASIBLE, w_k, index, history,
                                    f"inner problem infeasible at outer iteration {k}: "
                                    f"{sol.message}")
@@ -477,9 +484,13 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
             # not settled (see ExchangeConfig.stable_index_stop).
             return ExchangeOutcome(PlanStatus.SUCCESS, w, index, history,
                                    "converged: index set stable, conditions 2-4 met")
+    last = "; ".join(history[-1].failures if history else [])
+    if history and not history[-1].inner_success and last_infeasible:
+        return ExchangeOutcome(PlanStatus.INFEASIBLE, w, index, history,
+                               f"the last inner problem was locally infeasible after "
+                               f"{cfg.max_outer} outer iterations: {last}")
     return ExchangeOutcome(PlanStatus.NOT_CONVERGED, w, index, history,
-                           f"not converged in {cfg.max_outer} outer iterations: "
-                           + "; ".join(history[-1].failures if history else []))
+                           f"not converged in {cfg.max_outer} outer iterations: {last}")
 
 
 def _merit_along(problem: ExchangeProblem, w0: np.ndarray, w1: np.ndarray,
