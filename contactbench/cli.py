@@ -136,5 +136,124 @@ def bench_geometry(
         console.print(f"wrote {json_path}")
 
 
+# -- reproduce: thesis tables ----------------------------------------------------------------
+
+reproduce_app = typer.Typer(help="Re-run the thesis' tables beside the thesis' numbers.",
+                            no_args_is_help=True)
+app.add_typer(reproduce_app, name="reproduce")
+
+_TasksFile = Annotated[Path | None, typer.Option(
+    "--tasks-file", help="Tasks YAML (default: the shipped STOCS tasks).")]
+_TaskNames = Annotated[str | None, typer.Option(
+    "--tasks", help="Comma-separated task names, or 4.1 / 4.2 for a table (default: all).")]
+_TimeLimit = Annotated[float, typer.Option("--time-limit", min=1.0,
+                                           help="Planner seconds per task.")]
+_AssetsDir = Annotated[Path | None, typer.Option(
+    "--assets-dir", envvar="CONTACTBENCH_ASSETS_DIR",
+    help="STOCS-3D meshes folder; without it the procedural stand-ins are used.")]
+_JsonOut = Annotated[Path | None, typer.Option("--json", help="Write the rows here.")]
+_PlotDir = Annotated[Path | None, typer.Option("--plot", help="Write PNG figures here.")]
+
+
+def _stocs_tasks(tasks_file: Path | None, names: str | None, assets_dir: Path | None):
+    """Load and select the tasks; bad input ends the command with exit code 2."""
+    from contactbench.reproduce import stocs
+
+    try:
+        if assets_dir is not None and not assets_dir.is_dir():
+            raise ValueError(f"--assets-dir {str(assets_dir)!r} is not a directory; pass the "
+                             "STOCS-3D meshes folder or leave it out for the stand-ins")
+        return stocs.select_tasks(stocs.load_tasks(tasks_file), names)
+    except ValueError as exc:
+        _fail(str(exc))
+
+
+def _run_with_progress(tasks, oracles: list[str], time_limit: float, assets_dir: Path | None,
+                       plot: Path | None) -> list[dict]:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from contactbench.reproduce import stocs
+
+    rows: list[dict] = []
+    cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TimeElapsedColumn())
+    with Progress(*cols, console=console, transient=True) as progress:
+        bar = progress.add_task("STOCS", total=len(tasks) * len(oracles))
+        for oracle in oracles:
+            def step(task, row, oracle=oracle) -> None:
+                if row is None:
+                    progress.update(bar, description=f"{task.name} ({oracle})")
+                else:
+                    progress.advance(bar)
+
+            try:
+                rows += stocs.run_tasks(tasks, oracle=oracle, time_limit=time_limit,
+                                        assets_dir=assets_dir, progress=step, plot_dir=plot)
+            except ValueError as exc:
+                progress.stop()
+                _fail(str(exc))
+    return rows
+
+
+def _write_json(path: Path | None, payload) -> None:
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(payload, indent=2))
+        console.print(f"wrote {path}")
+
+
+@reproduce_app.command("stocs")
+def reproduce_stocs(
+    tasks_file: _TasksFile = None,
+    tasks: _TaskNames = None,
+    oracle: Annotated[str, typer.Option(
+        help="mvo, tamvo, tamvo+sd, tamvo+ts or tamvo+sd+ts (thesis default).")]
+    = "tamvo+sd+ts",
+    time_limit: _TimeLimit = 600.0,
+    assets_dir: _AssetsDir = None,
+    json_path: _JsonOut = None,
+    plot: _PlotDir = None,
+) -> None:
+    """Thesis Tables 4.1 / 4.2: STOCS on every task, beside the thesis' figures."""
+    from contactbench.planners.sip import OracleConfig
+    from contactbench.reproduce import stocs
+
+    selected = _stocs_tasks(tasks_file, tasks, assets_dir)
+    try:
+        OracleConfig.named(oracle)
+    except ValueError as exc:
+        _fail(str(exc))
+    rows = _run_with_progress(selected, [oracle], time_limit, assets_dir, plot)
+    console.print(stocs.results_table(rows, f"STOCS ({oracle}), thesis Tables 4.1 / 4.2: "
+                                            "ours (thesis)"))
+    _write_json(json_path, rows)
+    if plot is not None:
+        console.print(f"wrote {len(rows)} figures to {plot}")
+
+
+@reproduce_app.command("stocs-oracles")
+def reproduce_stocs_oracles(
+    tasks_file: _TasksFile = None,
+    tasks: _TaskNames = None,
+    time_limit: _TimeLimit = 600.0,
+    assets_dir: _AssetsDir = None,
+    json_path: _JsonOut = None,
+    plot: _PlotDir = None,
+) -> None:
+    """Thesis Figs. 4.7 / 4.8: success and index points of the five oracles."""
+    from contactbench.reproduce import stocs
+
+    selected = _stocs_tasks(tasks_file, tasks, assets_dir)
+    rows = _run_with_progress(selected, list(stocs.ORACLES), time_limit, assets_dir, None)
+    summary = stocs.summarise_oracles(rows)
+    console.print(stocs.oracle_matrix_table(rows))
+    console.print(stocs.oracle_summary_table(summary))
+    _write_json(json_path, {"summary": summary, "rows": rows})
+    if plot is not None:
+        from contactbench.reproduce.stocs_plot import plot_oracles
+
+        console.print(f"wrote {plot_oracles(summary, plot / 'stocs_oracles.png')}")
+
+
 if __name__ == "__main__":
     app()

@@ -1073,7 +1073,8 @@ def _terrain_2d(kind: str) -> trimesh.Trimesh:
     # 0.6 m of profile at 1 mm steps, 3 cm thick, 0.2 m long in y.
     x = np.linspace(-0.3, 0.3, 601)
     if kind == "uneven":
-        z = 0.006 * np.sin(2 * np.pi * x / 0.12) + 0.004 * np.sin(2 * np.pi * x / 0.05 + 1.0)
+        # Slopes stay below 21 deg, inside the thesis' 2-D friction angle (mu_env 0.5).
+        z = 0.004 * np.sin(2 * np.pi * x / 0.15) + 0.002 * np.sin(2 * np.pi * x / 0.06 + 1.0)
     elif kind == "curve1":
         z = 0.4 * x**2
     elif kind == "curve2":
@@ -1162,7 +1163,7 @@ def make_shoe(length: float = 0.28, width: float = 0.098, height: float = 0.109
     body = manifold3d.Manifold.batch_boolean(
         [_to_manifold_local(sole), toe, heel], manifold3d.OpType.Add)
     body = body.trim_by_plane((0.0, 0.0, 1.0), 0.0).trim_by_plane((0.0, -1.0, 0.0), -L / 2)
-    opening = _ellipsoid((0, 0.24 * L, H + 0.01), (0.3 * W, 0.16 * L, 0.35 * H))
+    opening = _ellipsoid((0, 0.24 * L, H + 0.01), (0.3 * W, 0.16 * L, 0.5 * H))
     return _finish(_manifold_to_mesh(body - opening), "shoe")
 
 
@@ -1454,8 +1455,8 @@ ASSETS.update({s.name: s for s in [
     AssetSpec("curve_terrain", "environment", "rough curved terrain 1 x 1 m (fractal, seed "
               "3, Hurst 0.9, 1 cm grid), heights within +/- 5 cm of z = 0 (stand-in for "
               "STOCS-3D fractal.stl x 0.05)", _curve_terrain),
-    AssetSpec("uneven_2d", "environment", "2-D uneven terrain: profile z = 6 sin(2 pi x / "
-              "0.12) + 4 sin(2 pi x / 0.05 + 1) mm over x in [-0.3, 0.3] m, 3 cm thick, "
+    AssetSpec("uneven_2d", "environment", "2-D uneven terrain: profile z = 4 sin(2 pi x / "
+              "0.15) + 2 sin(2 pi x / 0.06 + 1) mm over x in [-0.3, 0.3] m, 3 cm thick, "
               "extruded 0.2 m along y", _P(_terrain_2d, "uneven")),
     AssetSpec("curve1_2d", "environment", "2-D curve 1: valley z = 0.4 x^2 over x in [-0.3, "
               "0.3] m, 3 cm thick, extruded 0.2 m along y", _P(_terrain_2d, "curve1")),

@@ -338,3 +338,96 @@ def test_mesh_file_path_delegates_to_load_mesh(tmp_path):
     assert m.metadata["repair"] == "none"
     with pytest.raises(ValueError, match="does not exist"):
         A.get_mesh(str(tmp_path / "missing.obj"))
+
+
+# --------------------------------------------------------------------------
+# STOCS stand-ins (thesis Tables 4.1 / 4.2)
+# --------------------------------------------------------------------------
+
+# name: (extents (x, y, z) m, upper bound on volume / convex-hull volume)
+STOCS_STAND_INS = {
+    "shoe": ((0.098, 0.28, 0.1009), 0.95),
+    "hand_tool": ((0.19, 0.051, 0.0635), 0.7),
+    "pill_bottle": ((0.0616, 0.0616, 0.1132), 1.0),
+    "koala": ((0.148, 0.125, 0.194), 0.8),
+    "pillow": ((0.20, 0.20, 0.079), 1.0),
+    "basket": ((0.36, 0.25, 0.215), 0.2),
+    "dish": ((0.20, 0.20, 0.022), 0.4),
+    "sofa": ((1.2, 0.6, 0.6), 0.7),
+    "shelf_wide": ((0.9, 0.35, 0.6), 0.3),
+}
+
+
+def test_stocs_stand_ins_registered_with_size_and_non_convexity():
+    for name, (extents, hull_ratio) in STOCS_STAND_INS.items():
+        m = A.get_mesh(name)
+        assert A.asset_spec(name).kind in ("manipuland", "environment")
+        assert np.allclose(m.extents, extents, atol=2e-3), (name, m.extents)
+        assert m.volume / m.convex_hull.volume < hull_ratio, name
+    for name in ("uneven_2d", "curve1_2d", "curve2_2d", "tilted_hole_2d", "curve_terrain"):
+        assert A.asset_spec(name).kind == "environment"
+    for name in ("dented_2d", "peg_2d", "bean_2d"):
+        assert A.asset_spec(name).kind == "manipuland"
+
+
+def test_stand_in_details():
+    # Manipulands stand on z = 0 (pillow: centred); the shoe's toe is low and its heel high.
+    for name in ("shoe", "hand_tool", "pill_bottle", "koala", "basket", "dish"):
+        assert A.get_mesh(name).bounds[0][2] == pytest.approx(0.0, abs=1e-9), name
+    assert np.allclose(A.get_mesh("pillow").bounds[:, 2], [-0.0396, 0.0396], atol=1e-3)
+    shoe = A.get_mesh("shoe")
+    toe = first_hits(shoe, [[0, -0.11, 0.5]], [0, 0, -1])[0]
+    heel = first_hits(shoe, [[0, 0.12, 0.5]], [0, 0, -1])[0]
+    assert 0.5 - toe < 0.06 < 0.5 - heel
+    # The ankle opening: its floor lies more than 2 cm below the collar beside it.
+    floor, collar = 0.5 - first_hits(shoe, [[0, 0.067, 0.5], [0.025, 0.067, 0.5]],
+                                     [0, 0, -1])
+    assert floor < collar - 0.02
+    # The dish's well is 7 mm up, its foot ring on the floor, its rim at 22 mm.
+    dish = A.get_mesh("dish")
+    assert 0.5 - first_hits(dish, [[0, 0, 0.5]], [0, 0, -1])[0] == pytest.approx(0.00704)
+    assert 0.5 - first_hits(dish, [[0.0985, 0, 0.5]], [0, 0, -1])[0] == pytest.approx(0.022)
+    # The basket has windows: a ray through one passes both long walls.
+    basket = A.get_mesh("basket")
+    through = basket.ray.intersects_any([[0.0259, -1.0, 0.065], [0.0259, -1.0, 0.1]],
+                                        [[0, 1, 0], [0, 1, 0]])
+    assert list(through) == [False, True]
+    # The sofa's seat is at 0.2 m, its backrest at -y.
+    sofa = A.get_mesh("sofa")
+    assert 1.0 - first_hits(sofa, [[-0.25, 0.0, 1.0]], [0, 0, -1])[0] == pytest.approx(0.2)
+    assert 1.0 - first_hits(sofa, [[-0.25, -0.2, 1.0]], [0, 0, -1])[0] == pytest.approx(0.6)
+
+
+def test_extrusions_are_2d_sections_at_y0():
+    prof = np.array([[0.0, 0.0], [0.05, 0.0], [0.05, 0.02], [0.02, 0.02], [0.02, 0.04],
+                     [0.0, 0.04]])  # an L, non-convex
+    m = A.make_extrusion(prof, 0.1)
+    assert m.is_watertight and m.volume == pytest.approx((0.05 * 0.02 + 0.02 * 0.02) * 0.1)
+    assert np.allclose(m.bounds, [[0, -0.05, 0], [0.05, 0.05, 0.04]])
+    assert np.allclose(A.make_extrusion(prof[::-1], 0.1).vertices.min(axis=0), m.bounds[0])
+    # The section at y = 0 is the L: inside its two arms, outside its notch.
+    assert list(m.contains([[0.01, 0, 0.03], [0.04, 0, 0.01], [0.04, 0, 0.03]])) == [
+        True, True, False]
+    with pytest.raises(ValueError, match="intersects itself"):
+        A.make_extrusion(np.array([[0, 0], [2, 2], [2, 0], [0, 1.0]]), 0.1)
+    with pytest.raises(ValueError, match="no area"):
+        A.make_extrusion(np.array([[0, 0], [1, 0], [2, 0.0]]), 0.1)
+    with pytest.raises(ValueError, match=r"\(N, 2\)"):
+        A.make_extrusion(np.zeros((4, 3)), 0.1)
+    # 2-D scenes are long in y, so their SDF at y = 0 is the 2-D distance.
+    for name in ("uneven_2d", "curve1_2d", "curve2_2d", "tilted_hole_2d"):
+        assert A.get_mesh(name).extents[1] == pytest.approx(0.2)
+
+
+def test_tilted_slot_profile():
+    p = A.tilted_slot_profile()
+    wall_r, floor_r, floor_l, wall_l = p[3], p[4], p[5], p[6]
+    axis = np.array([0.5, -math.sqrt(3) / 2])
+    assert np.linalg.norm(floor_r - floor_l) == pytest.approx(0.030)  # slot width
+    assert np.dot(floor_r - wall_r, [axis[1], -axis[0]]) == pytest.approx(0.0, abs=1e-12)
+    assert np.dot(0.5 * (floor_l + floor_r), axis) == pytest.approx(0.05)  # depth on the axis
+    assert wall_r[1] == wall_l[1] == 0.0 and wall_r[0] == -wall_l[0]
+    with pytest.raises(ValueError, match="bottom"):
+        A.tilted_slot_profile(height=0.03)
+    with pytest.raises(ValueError, match="side"):
+        A.tilted_slot_profile(width=0.08)

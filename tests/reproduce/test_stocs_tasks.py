@@ -1,0 +1,387 @@
+"""The STOCS reproduction: the shipped tasks file, its validation, problem building, the CLI."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from contactbench.cli import app
+from contactbench.geometry import closest_points, get_mesh
+from contactbench.planners.result import PlanResult, PlanStatus
+from contactbench.planners.stocs import StocsProblem
+from contactbench.reproduce import stocs
+from contactbench.reproduce.stocs import load_tasks, planar_contour, run_tasks, select_tasks
+
+STOCS_DIR = Path(os.environ.get("CONTACTBENCH_TEST_STOCS3D", "/work/shared/assets/stocs3d"))
+FACTS = STOCS_DIR / "tasks_facts.json"
+
+# Thesis Tables 4.1 / 4.2 typed in independently of the YAML: (# Point, iters, index pts, s).
+THESIS = {
+    "uneven_dented_push": (543, 4, 9.05, 30.83),
+    "tilted_hole_peg_insert": (214, 4, 12.93, 40.11),
+    "curve1_bean_slide": (100, 7, 9.43, 72.74),
+    "curve2_bean_slide": (100, 14, 14.29, 636.89),
+    "plane_box_push": (764, 3, 5.75, 22.91),
+    "plane_shoe_push": (17890, 5, 4.20, 92.41),
+    "plane_koala_pivot": (67359, 3, 4.91, 37.93),
+    "plane_mustard_pivot": (8424, 3, 9.15, 95.44),
+    "plane_sphere_roll": (2362, 5, 3.78, 61.54),
+    "plane_tool_rotate": (8316, 6, 4.95, 135.70),
+    "plane_drug_roll": (5533, 13, 5.67, 361.72),
+    "curve_koala_pivot": (67359, 9, 11.72, 277.36),
+    "curve_sphere_roll": (2362, 4, 7.16, 89.73),
+    "sofa_pillow": (13316, 7, 10.19, 424.5),
+    "shelf_basket_push": (71961, 3, 13.11, 42.86),
+    "plate_plate_slide": (67283, 3, 26.61, 116.6),
+}
+FACT_TASKS = {"plane_box_push": "plane_cube", "plane_shoe_push": "plane_shoe",
+              "plane_mustard_pivot": "plane_mustard", "plane_drug_roll": "plane_drug",
+              "plane_tool_rotate": "plane_tool", "curve_sphere_roll": "fractal_sphere"}
+
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _private_cache(tmp_path_factory):
+    # SDFs built here (once per module) rather than read from ~/.cache.
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("CONTACTBENCH_CACHE", str(tmp_path_factory.mktemp("sdf_cache")))
+        yield
+
+
+@pytest.fixture(autouse=True)
+def _no_assets(monkeypatch):
+    monkeypatch.delenv("CONTACTBENCH_ASSETS_DIR", raising=False)  # stand-ins by default
+
+
+@pytest.fixture(scope="module")
+def tasks():
+    return {t.name: t for t in load_tasks()}
+
+
+# -- the shipped file ----------------------------------------------------------------------
+
+
+def test_shipped_file_has_the_16_tasks_with_the_thesis_numbers(tasks):
+    assert list(tasks) == list(THESIS)
+    assert [t.table for t in tasks.values()] == ["4.1"] * 4 + ["4.2"] * 12
+    for name, (points, iters, index, time_s) in THESIS.items():
+        th = tasks[name].thesis
+        assert (th.points, th.outer_iters) == (points, iters), name
+        assert th.index_points == pytest.approx(index) and th.time_s == pytest.approx(time_s)
+
+
+def test_table_41_settings_follow_the_thesis(tasks):
+    for t in list(tasks.values())[:4]:
+        assert t.planar and t.object.planar_contour
+        assert (t.knots, t.dt, t.mu_mnp, t.mu_env) == (11, 0.1, 1.0, 0.5)
+        assert len(t.start) == len(t.goal) == 3
+
+
+def test_every_task_works_without_the_assets_and_says_how_it_differs(tasks):
+    for t in tasks.values():
+        for spec in (t.object, t.environment):
+            if spec.mesh.needs_assets_dir:
+                assert spec.fallback is not None, t.name
+                assert not spec.fallback.needs_assets_dir
+        obj, env, stand_in = t.meshes_used(None)
+        assert stand_in and not obj.needs_assets_dir and not env.needs_assets_dir
+        assert len(t.stand_in) > 40, f"{t.name}: say how the stand-in differs"
+
+
+@pytest.mark.skipif(not FACTS.is_file(), reason="STOCS-3D task facts not available")
+def test_fact_tasks_use_the_facts(tasks):
+    facts = json.loads(FACTS.read_text())
+    for name, key in FACT_TASKS.items():
+        t, f = tasks[name], facts[key]
+        assert np.allclose(t.start, [*f["x_init"], *f["q_init_xyzw"]], atol=1e-9), name
+        assert np.allclose(t.goal, [*f["x_goal"], *f["q_goal_xyzw"]], atol=1e-9), name
+        assert np.allclose(t.contact_points, f["manipulator_contact_points"]), name
+        assert np.allclose(t.contact_normals, f["manipulator_contact_normals"]), name
+        assert (t.mass, t.mu_env, t.mu_mnp, t.knots, t.dt) == (
+            f["mass"], f["mu_env"], f["mu_mnp"], f["N"], f["time_step"])
+        assert (t.d_min, t.d_max) == (f["add_threshold"], f["active_threshold"]), name
+        assert np.allclose(t.com, f["com"], atol=1e-15), name
+    # Kept as given where physical; the corner / non-PD matrices are replaced.
+    for name in ("plane_shoe_push", "plane_drug_roll", "plane_tool_rotate"):
+        assert np.allclose(tasks[name].inertia, facts[FACT_TASKS[name]]["inertia"])
+    assert np.allclose(tasks["plane_box_push"].inertia, np.eye(3) * 0.1 * 0.05**2 / 6)
+    assert np.allclose(tasks["curve_sphere_roll"].inertia, np.eye(3) * 0.4 * 0.1 * 0.05**2)
+    assert tasks["plane_mustard_pivot"].inertia is None
+    assert np.linalg.eigvalsh(facts["plane_mustard"]["inertia"]).min() < 0
+    for name in ("plane_box_push", "curve_sphere_roll", "plane_mustard_pivot"):
+        assert "inertia" in tasks[name].notes
+
+
+# -- validation ----------------------------------------------------------------------------
+
+
+def _minimal() -> dict:
+    return {"name": "plane_box_push", "table": "4.2",
+            "object": {"asset": "cube", "cloud_resolution_m": 0.01},
+            "environment": {"asset": "plane", "sdf_resolution_m": 0.005},
+            "start": [0, 0, 0, 0, 0, 0, 1], "goal": [0, 0.1, 0, 0, 0, 0, 1],
+            "manipulator_contact": {"points": [[0, -0.025, 0.025]], "normals": [[0, 1, 0]]},
+            "mu_env": 0.5, "mu_mnp": 1.0, "mass": 0.1}
+
+
+def _write(tmp_path: Path, *tasks_: dict) -> Path:
+    p = tmp_path / "tasks.yaml"
+    p.write_text(yaml.safe_dump({"tasks": list(tasks_)}))
+    return p
+
+
+def _set(d: dict, dotted: str, value) -> dict:
+    d = copy.deepcopy(d)
+    *path, last = dotted.split(".")
+    node = d
+    for k in path:
+        node = node[k]
+    if value is _DELETE:
+        del node[last]
+    else:
+        node[last] = value
+    return d
+
+
+_DELETE = object()
+
+
+def test_minimal_file_loads(tmp_path):
+    (t,) = load_tasks(_write(tmp_path, _minimal()))
+    assert t.name == "plane_box_push" and t.mu_env == 0.5 and t.knots == 11
+    assert t.settle == "never" and t.inertia is None and t.thesis.points is None
+    assert dataclasses.is_dataclass(t) and t.__dataclass_params__.frozen
+
+
+def test_the_brief_example_message(tmp_path):
+    with pytest.raises(ValueError) as err:
+        load_tasks(_write(tmp_path, _set(_minimal(), "mu_env", "abc")))
+    assert str(err.value) == ("task 'plane_box_push': field 'mu_env' must be a number >= 0; "
+                              "got 'abc'")
+
+
+@pytest.mark.parametrize(("field", "value", "expect"), [
+    ("mass", -1.0, "field 'mass' must be a number > 0"),
+    ("mu_mnp", True, "field 'mu_mnp' must be a number"),
+    ("start", [0, 0, 0, 0, 0, 1], "field 'start' must be 7 numbers"),
+    ("goal", [0, 0, 0, 0, 0, 0, 0], "field 'goal' must be 7 numbers"),
+    ("knots", 1.5, "field 'knots' must be an integer >= 2"),
+    ("table", "4.3", "field 'table' must be one of '4.1', '4.2'"),
+    ("dynamics", "dynamic", "field 'dynamics' must be one of"),
+    ("settle", "yes", "field 'settle' must be one of"),
+    ("mu_envv", 0.5, "unknown field 'mu_envv'"),
+    ("mu_env", _DELETE, "field 'mu_env' is missing"),
+    ("object.cloud_resolution_m", _DELETE, "field 'object.cloud_resolution_m' is missing"),
+    ("object.cloud_resolution_m", 0.0, "field 'object.cloud_resolution_m' must be a number > 0"),
+    ("object.fallback", {"asset": "cube", "pose": {"rotation": [0, 0, 0, 0]}},
+     "field 'object.fallback.pose.rotation' must be 4 numbers"),
+    ("object.scale", [1, 1], "field 'object.scale' must be a positive number or 3"),
+    ("environment.bounds", [[0, 0, 0], [1, -1, 1]], "field 'environment.bounds' must be"),
+    ("environment", "plane", "field 'environment' must be a mapping"),
+    ("manipulator_contact.normals", [[0, 1, 0], [0, 1, 0]],
+     "field 'manipulator_contact.normals' must be a list of 1 rows"),
+    ("manipulator_contact.points", [], "field 'manipulator_contact.points' must be a list"),
+    ("inertia", [[1, 0, 0], [0, -1, 0], [0, 0, 1]],
+     "field 'inertia' must be a symmetric positive-definite"),
+    ("inertia", [[1, 2, 0], [0, 1, 0], [0, 0, 1]], "field 'inertia' must be a symmetric"),
+    ("oracle", {"d_max": 0}, "field 'oracle.d_max' must be a number > 0"),
+    ("thesis", {"points": 1.5}, "field 'thesis.points' must be an integer >= 1"),
+])
+def test_malformed_task_names_task_and_field(tmp_path, field, value, expect):
+    with pytest.raises(ValueError) as err:
+        load_tasks(_write(tmp_path, _set(_minimal(), field, value)))
+    msg = str(err.value)
+    assert msg.startswith("task 'plane_box_push': "), msg
+    assert expect in msg, msg
+
+
+def test_planar_tasks_need_a_contour_and_3_numbers(tmp_path):
+    planar = _set(_minimal(), "planar", True)
+    with pytest.raises(ValueError, match="field 'start' must be 3 numbers"):
+        load_tasks(_write(tmp_path, planar))
+    planar = _set(_set(planar, "start", [0, 0, 0]), "goal", [0.1, 0, 0])
+    with pytest.raises(ValueError, match=r"field 'object\.planar_contour' must be true"):
+        load_tasks(_write(tmp_path, planar))
+
+
+def test_file_level_errors(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        load_tasks(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("tasks: [\n  {name: a\n")
+    with pytest.raises(ValueError, match="not valid YAML"):
+        load_tasks(bad)
+    bad.write_text("- 1\n- 2\n")
+    with pytest.raises(ValueError, match="'tasks:' list"):
+        load_tasks(bad)
+    with pytest.raises(ValueError, match="task 'plane_box_push': field 'name' must be unique"):
+        load_tasks(_write(tmp_path, _minimal(), _minimal()))
+    with pytest.raises(ValueError, match="task #1: field 'name'"):
+        load_tasks(_write(tmp_path, _set(_minimal(), "name", 3)))
+
+
+def test_select_tasks(tasks):
+    ts = list(tasks.values())
+    assert [t.name for t in select_tasks(ts, "plane_box_push, sofa_pillow")] == [
+        "plane_box_push", "sofa_pillow"]
+    assert len(select_tasks(ts, "4.1")) == 4 and len(select_tasks(ts, None)) == 16
+    with pytest.raises(ValueError, match="did you mean 'plane_box_push'"):
+        select_tasks(ts, "plane_box_psuh")
+
+
+# -- building problems -----------------------------------------------------------------------
+
+
+def test_box_push_stand_in_problem(tasks):
+    t = tasks["plane_box_push"]
+    prob, info = t.build()
+    assert isinstance(prob, StocsProblem) and not prob.planar
+    assert info["stand_in"] and info["object_asset"] == "cube"
+    pts = prob.cloud.points
+    assert t.thesis.points / 1.5 < len(pts) < 1.5 * t.thesis.points
+    # The stand-in cube sits in the STOCS-3D corner frame, [0, 0.05]^3.
+    assert np.allclose(pts.min(axis=0), 0, atol=1e-9) and np.allclose(pts.max(axis=0), 0.05)
+    assert np.allclose(prob.inertia, np.eye(3) * 0.1 * 0.05**2 / 6)
+    assert prob.knots == 11 and prob.friction_edges == 6 and len(prob.contact.points) == 4
+    assert prob.env_sdf.resolution == 0.002
+    assert np.allclose(prob.env_sdf.bounds, t.environment.bounds, atol=2e-3)
+    d = closest_points(pts, prob.env_sdf, np.stack([prob.start, prob.goal])).distance
+    assert np.allclose(d, 0.0, atol=1e-6)  # resting on the plane, not in it
+
+
+def test_settle_and_mass_properties_from_the_mesh(tasks):
+    t = dataclasses.replace(tasks["plane_box_push"], settle="always", inertia=None, com=None,
+                            start=(0.5, 0.5, 0.03, 0, 0, 0, 1.0))
+    prob = t.to_problem()
+    assert prob.start[2] == pytest.approx(0.0, abs=1e-6)
+    assert np.allclose(prob.com, [0.025, 0.025, 0.025])
+    assert np.allclose(prob.inertia, np.eye(3) * 0.1 * 0.05**2 / 6)
+    # A given COM off the centroid shifts the inertia (parallel axes).
+    moved = dataclasses.replace(t, com=(0.025, 0.025, 0.035)).to_problem()
+    assert moved.inertia[0, 0] == pytest.approx(0.1 * 0.05**2 / 6 + 0.1 * 0.01**2)
+
+
+def test_planar_peg_problem(tasks):
+    t = tasks["tilted_hole_peg_insert"]
+    prob = t.to_problem()
+    assert prob.planar and prob.friction_edges == 2 and prob.start.shape == (3,)
+    pts, nrm = prob.cloud.points, prob.cloud.normals
+    assert t.thesis.points / 1.5 < len(pts) < 1.5 * t.thesis.points
+    assert np.all(pts[:, 1] == 0) and np.allclose(nrm[:, 1], 0)
+    assert np.allclose(np.linalg.norm(nrm, axis=1), 1)
+    # In the slot, 1 mm off both walls, at the start and at the goal.
+    d = closest_points(pts, prob.env_sdf, prob.se3(np.stack([prob.start, prob.goal]))).distance
+    assert np.allclose(d, 1e-3, atol=1e-4)
+
+
+def test_planar_contour_is_the_section_with_outward_normals():
+    cloud = planar_contour(get_mesh("peg_2d"), 0.002)
+    assert 100 <= len(cloud) <= 112  # 216 mm of perimeter every 2 mm
+    centre = np.array([0.0, 0.0, 0.04])
+    assert np.all(np.einsum("ij,ij->i", cloud.points - centre, cloud.normals) > 0)
+    assert np.allclose(np.abs(cloud.points[:, 0]).max(), 0.014)
+    with pytest.raises(ValueError, match="y = 0"):
+        planar_contour(get_mesh("cube").apply_translation((0, 1, 0)), 0.002)
+
+
+@pytest.mark.skipif(not (STOCS_DIR / "manipulands" / "cube").is_dir(),
+                    reason="STOCS-3D meshes not available")
+def test_assets_dir_selects_the_scans(tasks, monkeypatch):
+    t = tasks["plane_box_push"]
+    obj, env, stand_in = t.meshes_used(STOCS_DIR)
+    assert (obj.asset, env.asset, stand_in) == ("stocs3d:cube", "stocs3d:plane", False)
+    monkeypatch.setenv("CONTACTBENCH_ASSETS_DIR", str(STOCS_DIR))
+    prob, info = t.build()
+    assert not info["stand_in"] and np.array_equal(prob.start, np.asarray(t.start))
+
+
+# -- running -------------------------------------------------------------------------------
+
+
+def _tiny(tasks):
+    t = tasks["plane_box_push"]
+    return dataclasses.replace(t, object=dataclasses.replace(t.object, cloud_resolution_m=0.01),
+                               knots=4, goal=(0.5, 0.53, 0.0, 0.0, 0.0, 0.0, 1.0))
+
+
+def test_run_tasks_on_a_tiny_push_and_plot_it(tasks, tmp_path):
+    seen = []
+    rows = run_tasks([_tiny(tasks)], time_limit=15, plot_dir=tmp_path / "plots",
+                     progress=lambda task, row: seen.append((task.name, row is None)))
+    assert seen == [("plane_box_push", True), ("plane_box_push", False)]
+    (row,) = rows
+    assert row["status"] in {s.value for s in PlanStatus}
+    for key in ("task", "status", "n_points", "outer_iters", "index_points", "time_s",
+                "penetration_m", "balance_residual", "thesis_time_s", "thesis_outer_iters",
+                "thesis_index_points", "time_ratio"):
+        assert key in row
+    assert row["outer_iters"] >= 1 and row["time_s"] > 0
+    assert row["time_ratio"] == pytest.approx(22.91 / row["time_s"])
+    json.dumps(row)  # JSON-friendly
+    png = Path(row["plot"])
+    assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_planner_failures_are_rows(tasks, monkeypatch):
+    def boom(problem, cfg):
+        raise RuntimeError("solver crashed")
+
+    monkeypatch.setattr(stocs, "plan", boom)
+    (row,) = run_tasks([_tiny(tasks)], time_limit=5)
+    assert row["status"] == "ERROR" and "solver crashed" in row["diagnostics"][0]
+    assert row["penetration_m"] is None and row["time_ratio"] is None
+
+    monkeypatch.setattr(stocs, "plan", lambda problem, cfg: PlanResult(
+        PlanStatus.TIMEOUT, None, {"outer_iters": 2, "time_s": 5.0}, ["time limit"]))
+    (row,) = run_tasks([_tiny(tasks)], time_limit=5)
+    assert row["status"] == "TIMEOUT" and row["outer_iters"] == 2
+    with pytest.raises(ValueError, match="unknown oracle"):
+        run_tasks([_tiny(tasks)], oracle="gso")
+
+
+def test_oracle_summary_as_figs_47_48(tmp_path):
+    rows = [{"task": t, "oracle": o, "status": s, "index_points": i, "time_s": 1.0}
+            for t, o, s, i in [("a", "mvo", "SUCCESS", 10.0), ("b", "mvo", "TIMEOUT", None),
+                               ("a", "tamvo+sd+ts", "SUCCESS", 4.0),
+                               ("b", "tamvo+sd+ts", "SUCCESS", 6.0)]]
+    mvo, full = stocs.summarise_oracles(rows)
+    assert (mvo["oracle"], mvo["solved"], mvo["success_rate"]) == ("mvo", 1, 0.5)
+    assert full["success_rate"] == 1.0 and full["common_tasks"] == ["a"]
+    assert (mvo["index_points"], full["index_points"], full["index_points_all"]) == (10, 4, 5)
+    from contactbench.reproduce.stocs_plot import plot_oracles
+
+    assert plot_oracles([mvo, full], tmp_path / "o.png").read_bytes()[:4] == b"\x89PNG"
+
+
+# -- the command line ----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("args", "expect"), [
+    (["reproduce", "stocs", "--tasks", "nosuchtask"], "unknown task 'nosuchtask'"),
+    (["reproduce", "stocs-oracles", "--tasks", "plane_box_psh"], "did you mean"),
+    (["reproduce", "stocs", "--tasks", "plane_box_push", "--oracle", "gso"], "unknown oracle"),
+    (["reproduce", "stocs", "--tasks-file", "/no/such/tasks.yaml"], "does not exist"),
+    (["reproduce", "stocs", "--assets-dir", "/no/such/dir", "--tasks", "plane_box_push"],
+     "is not a directory"),
+])
+def test_cli_bad_input_exits_2_with_one_message(args, expect):
+    res = runner.invoke(app, args)
+    assert res.exit_code == 2, res.output
+    out = " ".join(res.output.split())
+    assert "error:" in out and expect in out and "Traceback" not in out
+
+
+def test_cli_malformed_file_exits_2(tmp_path):
+    path = _write(tmp_path, _set(_minimal(), "mu_env", "abc"))
+    res = runner.invoke(app, ["reproduce", "stocs", "--tasks-file", str(path)])
+    assert res.exit_code == 2
+    assert "field 'mu_env' must be a number >= 0" in " ".join(res.output.split())
