@@ -119,3 +119,87 @@ def test_convergence_conditions_each_can_fail():
         bad = dataclasses.replace(ok, **{field: value})
         fails = sip.convergence_failures(bad, tol)
         assert len(fails) == 1 and fails[0].startswith(word)
+
+
+class _FakeProblem:
+    """A one-variable exchange problem whose inner solve and measures are scripted."""
+
+    n_steps = 2
+
+    def __init__(self, *, step=1.0, balance=0.0, success=True, infeasible=False):
+        self.step, self.balance = step, balance
+        self.success, self.infeasible = success, infeasible
+        self.builds = 0
+
+    def initial_guess(self):
+        return np.zeros(1)
+
+    def poses(self, x):
+        return np.zeros((2, 1))
+
+    def build(self, index, k, x):
+        self.builds += 1
+
+    def pack(self, x, z):
+        return np.concatenate([x, *[zi.ravel() for zi in z]])
+
+    def unpack(self, w):
+        return w[:1], [np.zeros((0, 1)), np.zeros((0, 1))]
+
+    def zero_forces(self, index):
+        return [np.zeros((m, 1)) for m in index.counts()]
+
+    def solve(self, w0, max_iter, time_left):
+        return sip.InnerSolution(w0 + 1.0, self.success, self.infeasible, 3, "scripted")
+
+    def interpolate(self, w0, w1, alpha):
+        return (1 - alpha) * w0 + alpha * w1
+
+    def violation(self, w):
+        return np.zeros(1)
+
+    def objective(self, w):
+        return 0.0
+
+    def step_norm(self, w0, w1):
+        return self.step
+
+    def convergence(self, w, step_norm):
+        return sip.ConvergenceTerms(step_norm=step_norm, n_xz=1, comp_gap=0.0, n_cc=1,
+                                    balance=self.balance, n_steps=2, penetration=0.0)
+
+
+def _no_new_points(poses, index):
+    return index
+
+
+def test_exchange_converges_on_all_four_conditions():
+    prob = _FakeProblem(step=0.0)
+    out = sip.exchange(prob, _no_new_points, sip.ExchangeConfig(max_outer=5))
+    assert out.status is sip.PlanStatus.SUCCESS and out.message == "converged"
+    assert len(out.history) == 1
+
+
+def test_exchange_stops_when_the_index_set_is_stable():
+    prob = _FakeProblem(step=1.0)
+    out = sip.exchange(prob, _no_new_points, sip.ExchangeConfig(max_outer=5))
+    assert out.status is sip.PlanStatus.SUCCESS and "index set stable" in out.message
+    strict = sip.exchange(_FakeProblem(step=1.0), _no_new_points,
+                          sip.ExchangeConfig(max_outer=5, stable_index_stop=False))
+    assert strict.status is sip.PlanStatus.NOT_CONVERGED and len(strict.history) == 5
+    # A failed inner solve is never taken as converged.
+    failed = sip.exchange(_FakeProblem(step=1.0, success=False), _no_new_points,
+                          sip.ExchangeConfig(max_outer=4))
+    assert failed.status is sip.PlanStatus.NOT_CONVERGED
+
+
+def test_exchange_reports_balance_failures_and_infeasibility_as_statuses():
+    out = sip.exchange(_FakeProblem(step=0.0, balance=1.0), _no_new_points,
+                       sip.ExchangeConfig(max_outer=3))
+    assert out.status is sip.PlanStatus.NOT_CONVERGED and "balance" in out.message
+    inf = sip.exchange(_FakeProblem(success=False, infeasible=True, balance=1.0),
+                       _no_new_points, sip.ExchangeConfig(max_outer=3))
+    assert inf.status is sip.PlanStatus.INFEASIBLE and len(inf.history) == 3
+    early = sip.exchange(_FakeProblem(success=False, infeasible=True), _no_new_points,
+                         sip.ExchangeConfig(max_outer=3, stop_on_infeasible=True))
+    assert early.status is sip.PlanStatus.INFEASIBLE and not early.history
