@@ -718,7 +718,9 @@ def plan(problem: StocsProblem, cfg: StocsConfig | None = None,
              "index_points": sip.mean_index_points(out.history),
              "time_s": elapsed, "n_points": len(problem.cloud),
              "inner_iterations": int(sum(h.inner_iterations for h in out.history)),
-             **{f"{part}_s": float(sum(getattr(h, f"{part}_s") for h in out.history))
+             # Where the time went: oracle queries, NLP set-up, IPOPT, and the
+             # line search / convergence test with their full-geometry queries.
+             **{f"time_{part}_s": float(sum(getattr(h, f"{part}_s") for h in out.history))
                 for part in ("oracle", "setup", "solve", "line_search")}}
     if out.w is None:
         return PlanResult(out.status, None, stats, [out.message])

@@ -748,7 +748,7 @@ def run_task(task: StocsTask, oracle: str = "tamvo+sd+ts", time_limit: float = 6
     row: dict[str, Any] = {
         "task": task.name, "table": task.table, "row": task.row, "oracle": oracle,
         "stand_in": info["stand_in"], "object_asset": info["object_asset"],
-        "environment_asset": info["environment_asset"], "setup_s": info["setup_s"],
+        "environment_asset": info["environment_asset"], "geometry_s": info["setup_s"],
         "n_points": len(problem.cloud)}
     try:
         result = plan(problem, cfg)
@@ -762,6 +762,9 @@ def run_task(task: StocsTask, oracle: str = "tamvo+sd+ts", time_limit: float = 6
         outer_iters=stats.get("outer_iters"), index_points=_num(stats.get("index_points")),
         time_s=_num(stats.get("time_s")), penetration_m=_num(stats.get("penetration_m")),
         balance_residual=_num(stats.get("balance_residual")),
+        inner_iterations=stats.get("inner_iterations"),
+        **{k: _num(stats.get(k)) for k in ("time_oracle_s", "time_setup_s", "time_solve_s",
+                                           "time_line_search_s")},
         thesis_points=task.thesis.points, thesis_outer_iters=task.thesis.outer_iters,
         thesis_index_points=task.thesis.index_points, thesis_time_s=task.thesis.time_s)
     t_ours, t_thesis = row["time_s"], task.thesis.time_s
@@ -811,9 +814,11 @@ def run_tasks(tasks: Sequence[StocsTask], oracle: str = "tamvo+sd+ts",
     list of dict
         Keys: task, table, row, oracle, status (a :class:`PlanStatus` value,
         or ``ERROR`` if the planner raised), stand_in, n_points,
-        outer_iters, index_points (mean per step), time_s, setup_s,
-        penetration_m, balance_residual (checker maxima; None without a
-        trajectory), thesis_points, thesis_outer_iters,
+        outer_iters, index_points (mean per step), time_s (planner),
+        geometry_s (meshes, cloud and SDF), time_oracle_s, time_setup_s,
+        time_solve_s, time_line_search_s (where the planner's time went),
+        inner_iterations, penetration_m, balance_residual (checker maxima;
+        None without a trajectory), thesis_points, thesis_outer_iters,
         thesis_index_points, thesis_time_s, time_ratio (thesis time / ours),
         diagnostics, plot, object_asset, environment_asset.
 
