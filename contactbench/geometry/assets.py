@@ -54,7 +54,9 @@ from contactbench.geometry.mesh import (
     as_watertight,
     boolean_difference,
     boolean_union,
+    from_manifold,
     load_mesh,
+    to_manifold,
 )
 
 __all__ = [
@@ -995,12 +997,6 @@ def get_mesh(name: str | Path, *, assets_dir: str | Path | None = None) -> trime
 # bottom face centre, +z up; the pillow at its centre); 2-D environments with
 # the profile's nominal surface at z = 0, centred in x.
 
-def _manifold_to_mesh(man) -> trimesh.Trimesh:
-    from contactbench.geometry.mesh import _from_manifold
-
-    return _from_manifold(man)
-
-
 def _ellipsoid(centre: Sequence[float], semi: Sequence[float], segments: int = 48):
     """manifold3d ellipsoid with semi-axes ``semi`` (m) at ``centre``."""
     import manifold3d
@@ -1057,7 +1053,7 @@ def make_extrusion(profile: np.ndarray, length: float = 0.2) -> trimesh.Trimesh:
     # the winding, so the normals stay outward).
     man = (manifold3d.Manifold.extrude(cs, float(length)).translate((0.0, 0.0, -length / 2))
            .rotate((90.0, 0.0, 0.0)))
-    mesh = _manifold_to_mesh(man)
+    mesh = from_manifold(man)
     if not math.isclose(mesh.volume, abs(area) * length, rel_tol=1e-6):
         raise ValueError("profile intersects itself; pass a simple polygon")
     return _finish(mesh, "extrusion")
@@ -1161,16 +1157,10 @@ def make_shoe(length: float = 0.28, width: float = 0.098, height: float = 0.109
     toe = _ellipsoid((0, -0.22 * L, 0.18 * H), (0.46 * W, 0.28 * L, 0.32 * H))
     heel = _ellipsoid((0, 0.2 * L, 0.35 * H), (0.47 * W, 0.3 * L, 0.62 * H))
     body = manifold3d.Manifold.batch_boolean(
-        [_to_manifold_local(sole), toe, heel], manifold3d.OpType.Add)
+        [to_manifold(sole), toe, heel], manifold3d.OpType.Add)
     body = body.trim_by_plane((0.0, 0.0, 1.0), 0.0).trim_by_plane((0.0, -1.0, 0.0), -L / 2)
     opening = _ellipsoid((0, 0.24 * L, H + 0.01), (0.3 * W, 0.16 * L, 0.5 * H))
-    return _finish(_manifold_to_mesh(body - opening), "shoe")
-
-
-def _to_manifold_local(mesh: trimesh.Trimesh):
-    from contactbench.geometry.mesh import _to_manifold
-
-    return _to_manifold(mesh)
+    return _finish(from_manifold(body - opening), "shoe")
 
 
 def make_hand_tool() -> trimesh.Trimesh:
@@ -1197,7 +1187,7 @@ def make_hand_tool() -> trimesh.Trimesh:
     parts.append(manifold3d.Manifold.cylinder(0.0185, 1.0, 1.0, 64).scale((0.03, 0.013, 1.0))
                  .translate((-0.063, 0.008, 0.045)))
     man = manifold3d.Manifold.batch_boolean(parts, manifold3d.OpType.Add)
-    return _finish(_manifold_to_mesh(man), "hand_tool")
+    return _finish(from_manifold(man), "hand_tool")
 
 
 def make_pill_bottle(radius: float = 0.0308, height: float = 0.1132, *,
@@ -1258,7 +1248,7 @@ def make_koala(height: float = 0.19) -> trimesh.Trimesh:
             ((-0.032, -0.04, 0.012), (0.02, 0.03, 0.018))]
     parts = [_ellipsoid(np.multiply(c, s), np.multiply(a, s), 40) for c, a in spec]
     man = manifold3d.Manifold.batch_boolean(parts, manifold3d.OpType.Add)
-    return _finish(_manifold_to_mesh(man.trim_by_plane((0.0, 0.0, 1.0), 0.0)), "koala")
+    return _finish(from_manifold(man.trim_by_plane((0.0, 0.0, 1.0), 0.0)), "koala")
 
 
 def make_pillow(size: Sequence[float] = (0.20, 0.20), thickness: float = 0.08, *,
@@ -1350,7 +1340,7 @@ def make_sofa(width: float = 1.2, depth: float = 0.6, seat: float = 0.2, *,
              _box_manifold((-w, -d, 0.0), (-w + arm, d, arm_height)),
              _box_manifold((w - arm, -d, 0.0), (w, d, arm_height))]
     man = manifold3d.Manifold.batch_boolean(parts, manifold3d.OpType.Add)
-    return _finish(_manifold_to_mesh(man), "sofa")
+    return _finish(from_manifold(man), "sofa")
 
 
 def make_basket(extents: Sequence[float] = (0.36, 0.25, 0.215), *, wall: float = 0.005,
@@ -1389,7 +1379,7 @@ def make_basket(extents: Sequence[float] = (0.36, 0.25, 0.215), *, wall: float =
             cuts.append(_box_manifold((-ex, yc - window / 2, z0), (ex, yc + window / 2, z1)))
     cuts.append(_box_manifold((-ex, -0.05, 0.17), (ex, 0.05, 0.19)))  # handle slots
     man = shell - manifold3d.Manifold.batch_boolean(cuts, manifold3d.OpType.Add)
-    return _finish(_manifold_to_mesh(man), "basket")
+    return _finish(from_manifold(man), "basket")
 
 
 def make_dish(radius: float = 0.10, height: float = 0.022, *,
@@ -1419,7 +1409,7 @@ def make_dish(radius: float = 0.10, height: float = 0.022, *,
     if prof[-1, 1] - prof[0, 1] < 1e-3:
         raise ValueError("dish too flat for a 4 mm foot; pass a larger height")
     man = manifold3d.Manifold.revolve(manifold3d.CrossSection([prof]), segments)
-    return _finish(_manifold_to_mesh(man), "dish")
+    return _finish(from_manifold(man), "dish")
 
 
 def _curve_terrain() -> trimesh.Trimesh:

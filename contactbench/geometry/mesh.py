@@ -144,8 +144,8 @@ def boolean_union(parts: Sequence) -> trimesh.Trimesh:
     """
     import manifold3d
 
-    mans = [_to_manifold(p) for p in parts]
-    return _from_manifold(manifold3d.Manifold.batch_boolean(mans, manifold3d.OpType.Add))
+    mans = [to_manifold(p) for p in parts]
+    return from_manifold(manifold3d.Manifold.batch_boolean(mans, manifold3d.OpType.Add))
 
 
 def boolean_difference(a, *cut) -> trimesh.Trimesh:
@@ -155,8 +155,8 @@ def boolean_difference(a, *cut) -> trimesh.Trimesh:
     """
     import manifold3d
 
-    mans = [_to_manifold(p) for p in (a, *cut)]
-    return _from_manifold(manifold3d.Manifold.batch_boolean(mans, manifold3d.OpType.Subtract))
+    mans = [to_manifold(p) for p in (a, *cut)]
+    return from_manifold(manifold3d.Manifold.batch_boolean(mans, manifold3d.OpType.Subtract))
 
 
 def mesh_hash(mesh: trimesh.Trimesh) -> str:
@@ -260,11 +260,11 @@ def _fuse(bodies: Sequence[trimesh.Trimesh]) -> trimesh.Trimesh:
         return boolean_union(bodies)
     # Largest first: a cavity is cut from its shell before what sits inside it is added.
     order = np.argsort(-np.abs(vols))
-    acc = _to_manifold(bodies[order[0]])
+    acc = to_manifold(bodies[order[0]])
     for i in order[1:]:
-        part = _to_manifold(_outward(bodies[i]))
+        part = to_manifold(_outward(bodies[i]))
         acc = acc + part if vols[i] > 0 else acc - part
-    return _from_manifold(acc)
+    return from_manifold(acc)
 
 
 def _drop_fins(m: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -363,7 +363,8 @@ def _open_edges(m: trimesh.Trimesh) -> int:
 # manifold3d
 # --------------------------------------------------------------------------
 
-def _to_manifold(mesh):
+def to_manifold(mesh):
+    """A ``manifold3d.Manifold`` of a closed trimesh (float64), or the Manifold itself."""
     import manifold3d
 
     if isinstance(mesh, manifold3d.Manifold):
@@ -378,7 +379,8 @@ def _to_manifold(mesh):
     return man
 
 
-def _from_manifold(man) -> trimesh.Trimesh:
+def from_manifold(man) -> trimesh.Trimesh:
+    """The trimesh (float64, merged vertices) of a ``manifold3d.Manifold``."""
     out = man.to_mesh64()
     return trimesh.Trimesh(np.asarray(out.vert_properties)[:, :3],
                            np.asarray(out.tri_verts, dtype=np.int64), process=True)
