@@ -68,14 +68,11 @@ def _interp(grid, u, v, w, want_grad):
 def _sample(grid, ox, oy, oz, h, inv, encloses, x, y, z, want_grad):
     """Trilinear [value, gx, gy, gz] at one point.
 
-    Outside the grid the point is clamped to the box (p_c, e = p - p_c). If
-    the solid lies inside the box (``encloses``) the value is
-    max(|e|, v(p_c) - |e|), a lower bound on the true distance (the SDF is
-    1-Lipschitz), with the outward box direction as gradient. A cropped grid
-    (the solid extends past the box, e.g. a floor) extrapolates to first
-    order, v(p_c) + grad(p_c) . e, with the gradient at p_c: exact for planar
-    surfaces, where the 1-Lipschitz bound v(p_c) - |e| would report an
-    object above the floor but past the box as deeply penetrating.
+    Outside the grid the point is clamped to the box (p_c, d = |p - p_c|) and
+    the value is a lower bound on the true distance, since the SDF is
+    1-Lipschitz: v(p_c) - d, raised to d when the solid lies inside the box
+    (``encloses``). The gradient is then the outward box direction if the box
+    encloses the solid, else the gradient at p_c.
     """
     u = (x - ox) * inv
     v = (y - oy) * inv
@@ -91,12 +88,10 @@ def _sample(grid, ox, oy, oz, h, inv, encloses, x, y, z, want_grad):
     e2 = eu * eu + ev * ev + ew * ew
     if e2 > 0.0:
         e = np.sqrt(e2)
+        d = e * h
         if encloses:
-            d = e * h
             return max(d, val - d), eu / e, ev / e, ew / e
-        if not want_grad:
-            val, gx, gy, gz = _interp(grid, cu, cv, cw, True)
-        return val + (gx * eu + gy * ev + gz * ew) * h, gx, gy, gz
+        return val - d, gx, gy, gz
     return val, gx, gy, gz
 
 

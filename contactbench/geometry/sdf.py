@@ -62,8 +62,8 @@ class SDFGrid:
         Corner spacing, metres.
     encloses_solid : bool
         Whether the whole solid lies inside the grid box (true for padded
-        mesh bounds, false for a cropped workspace). It decides the value
-        used outside the box, see :meth:`value`.
+        mesh bounds, false for a cropped workspace). It decides the lower
+        bound used outside the box, see :meth:`value`.
     """
 
     values: np.ndarray
@@ -135,12 +135,10 @@ class SDFGrid:
         """Signed distance (N,) at points (N, 3).
 
         Outside the grid box, with ``p_c`` the point clamped to the box and
-        ``e = p - p_c``: when the solid lies inside the box, ``max(|e|,
-        v(p_c) - |e|)``, a lower bound on the true distance (the SDF is
-        1-Lipschitz), so never an invented penetration; for a cropped grid
-        (``encloses_solid`` False, e.g. a floor cut to the workspace), the
-        first-order extrapolation ``v(p_c) + grad(p_c) . e``, exact for
-        planar surfaces. Never NaN.
+        ``d = |p - p_c|``, the value is a lower bound on the true distance
+        (the SDF is 1-Lipschitz): ``max(d, v(p_c) - d)`` when the solid lies
+        inside the box (so never an invented penetration), ``v(p_c) - d``
+        for a cropped grid. Never NaN.
         """
         p = check_points(points)
         return _kernels.trilinear(self.packed, self.origin, self.resolution,

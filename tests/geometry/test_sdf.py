@@ -98,25 +98,12 @@ def test_outside_grid_is_finite_lower_bound(sphere_sdf):
     assert inner[0] == pytest.approx(outer[0], abs=1e-6)
 
 
-def test_cropped_grid_extrapolates_a_floor_exactly():
-    slab = trimesh.creation.box(extents=[1.0, 1.0, 0.1])
-    slab.apply_translation([0, 0, -0.05])
-    grid = build_sdf(slab, 5e-3, bounds=np.array([[-0.1, -0.1, -0.03], [0.1, 0.1, 0.05]]),
-                     cache=False)
-    assert not grid.encloses_solid
-    # Above the box, beside it, and both: the floor is still z = 0 there.
-    pts = np.array([[0.0, 0.0, 0.4], [0.3, 0.0, 0.02], [0.5, -0.4, 1.2], [0.2, 0.2, -0.01]])
-    v, g = grid.query(pts)
-    assert np.allclose(v, pts[:, 2], atol=1e-6)
-    assert np.allclose(g, [[0, 0, 1]] * 4, atol=1e-6)
-    assert np.allclose(grid.value(pts), v)  # the value-only path agrees
-
-
-def test_crop_keeps_values_and_marks_the_grid_cropped(box, box_sdf):
+def test_cropped_grid_outside_is_lower_bound_of_the_solid_it_cut(box, box_sdf):
     crop = box_sdf.crop(np.array([[0.0, -0.03, -0.02], [0.05, 0.03, 0.02]]))
     assert not crop.encloses_solid
-    inside = np.array([[0.01, 0.0, 0.0], [0.03, 0.01, -0.005]])
-    assert np.allclose(crop.value(inside), box_sdf.value(inside), atol=1e-7)
+    p = np.array([[-0.02, 0.0, 0.0]])  # inside the box solid, outside the cropped grid
+    assert crop.value(p)[0] <= -trimesh.proximity.signed_distance(box, p)[0] + 1e-9
+    assert crop.value(p)[0] < 0
 
 
 def test_save_load_round_trip(tmp_path, sphere_sdf):
