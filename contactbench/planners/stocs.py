@@ -452,7 +452,6 @@ class StocsNLP:
         cn = p.contact.normals
         ct = [_tangent_basis(n, p.planar) for n in cn]
         poses_now = self.poses(x)
-        models: list[tuple[np.ndarray, np.ndarray | None]] = []
         bases: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         inertia = ca.DM(p.inertia)
         for t in range(N):
@@ -473,7 +472,6 @@ class StocsNLP:
             rot_now = quat_to_matrix(poses_now[t, 3:])
             pw_now = pts @ rot_now.T + poses_now[t, :3] if len(pts) else np.zeros((0, 3))
             phi_now, grad_now = p.env_sdf.query(pw_now) if len(pts) else (None, None)
-            models.append((pw_now, phi_now))
             for i, y in enumerate(pts):
                 fn, fe, gam = blk[0, i], blk[1:1 + d, i], blk[1 + d, i]
                 pw = rot @ ca.DM(y) + pos
@@ -533,7 +531,7 @@ class StocsNLP:
         self._built = dict(
             layout=lay, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
             nlp={"x": w, "f": obj, "g": gv}, f=ca.Function("f", [w], [obj]),
-            bases=bases, models=models,
+            bases=bases,
             g=ca.Function("g", [w], [gv]),
             comp=ca.Function("comp", [w], [ca.vertcat(*comp) if comp else ca.SX.zeros(0)]),
             balance=ca.Function("bal", [w], [ca.vertcat(*balance)]),
