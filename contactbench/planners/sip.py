@@ -457,7 +457,11 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
                                    f"inner problem infeasible at outer iteration {k}: "
                                    f"{sol.message}")
         viol0 = problem.violation(w_k)
-        mu = choose_penalty(0.0, float(np.sum(viol0)), cfg.penalty_floor)
+        # grad f . p of eq. 3.6, by a central difference of f along the step.
+        h = 1e-6
+        slope = (problem.objective(problem.interpolate(w_k, sol.w, h))
+                 - problem.objective(problem.interpolate(w_k, sol.w, -h))) / (2 * h)
+        mu = choose_penalty(slope, float(np.sum(viol0)), cfg.penalty_floor)
         phi0 = merit(problem.objective(w_k), viol0, mu)
         ls = backtracking(_merit_along(problem, w_k, sol.w, mu), phi0, shrink=cfg.shrink,
                           max_steps=cfg.max_line_steps)

@@ -324,11 +324,9 @@ def _edges(d: int, planar: bool) -> np.ndarray:
 class _Layout:
     """Where each group of variables sits in the NLP vector w."""
 
-    n_pose: int  # variables per knot
     pose: slice  # all knot variables
     mnp: slice
     env: list[slice]  # per knot: (M_t, 1 + d + 1) block
-    n_env_vars: int
     size: int
 
 
@@ -406,8 +404,7 @@ class StocsNLP:
             size = int(m) * (2 + self.d)
             env.append(slice(off, off + size))
             off += size
-        return _Layout(self.n_pose, slice(0, n_knot), slice(n_knot, n_knot + n_mnp), env,
-                       off - n_knot - n_mnp, off)
+        return _Layout(slice(0, n_knot), slice(n_knot, n_knot + n_mnp), env, off)
 
     def pack(self, x: np.ndarray, z: list[np.ndarray]) -> np.ndarray:
         return np.concatenate([x, *[zi.ravel() for zi in z]])
