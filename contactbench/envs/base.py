@@ -1,0 +1,412 @@
+"""The shared machinery of nominal-trajectory tasks (thesis chapter 7).
+
+A task subclasses :class:`NominalTaskEnv` and fills in its hooks, as
+ManiSkill3 tasks do: ``_load_scene``, ``_sample_context``, ``_perturb``,
+``_initialize_episode``, ``_plan_nominal``, ``_evaluate`` and
+``_task_reward``. The base class owns everything the tasks share: the
+action integration, the impedance controller loop, the Table 7.1 features,
+the reward sum of section 7.4.3, state snapshots and rendering.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from contactbench.envs import features as F
+from contactbench.envs.context import PERTURBATIONS, SPLITS, check_choice
+from contactbench.envs.nominal import NominalTrajectory
+from contactbench.envs.sim.panda import Panda
+from contactbench.envs.sim.world import PhysicsConfig, World
+
+# Feature groups of Table 7.1 and the presets of Table 7.3. "Nominal command"
+# goes with the pose features and "command residual" with the wrench ones, as
+# section 7.3.2 describes them; the critic key (Table 7.7) is in every preset.
+FEATURE_GROUPS: dict[str, tuple[str, ...]] = {
+    "standard": ("robot_config", "manipuland_pose", "manipuland_goal"),
+    "planned_command": ("planned_command",),
+    "pose": ("nominal_command", "nominal_pose_difference", "pc_difference"),
+    "contact": ("contact_pc", "contact_mask"),
+    "wrench": ("nominal_wrench", "command_residual"),
+    "critic": ("critic",),
+}
+FEATURE_PRESETS: dict[str, tuple[str, ...]] = {
+    "pcip": ("standard", "planned_command", "pose", "contact", "wrench", "critic"),
+    "rl": ("standard", "critic"),
+    "rrl": ("standard", "planned_command", "critic"),
+    "pcip_np": ("standard", "planned_command", "contact", "wrench", "critic"),
+    "pcip_nc": ("standard", "planned_command", "pose", "wrench", "critic"),
+    "pcip_nw": ("standard", "planned_command", "pose", "contact", "critic"),
+}
+ACTION_MODES = ("residual", "absolute")
+
+
+@dataclass(frozen=True)
+class FeatureConfig:
+    """Sizes of the trajectory features.
+
+    Attributes
+    ----------
+    n_past, n_future
+        Window [k* - n_p, k* + n_f] (thesis: 0 and 1).
+    keypoints
+        Points of the subsampled manipuland cloud P_m (eq. 7.2 and the PDE).
+    contact_points
+        Rows of the padded nominal contact cloud.
+    """
+
+    n_past: int = 0
+    n_future: int = 1
+    keypoints: int = 64
+    contact_points: int = 64
+
+    @property
+    def width(self) -> int:
+        return self.n_past + self.n_future + 1
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Section 7.4.3 / Table 7.2: control penalty, tracking, d_track (m)."""
+
+    control: float
+    track: float
+    d_track: float
+
+
+@dataclass
+class EnvState:
+    """A snapshot of one env (see :meth:`NominalTaskEnv.get_state`)."""
+
+    episode: int
+    sim_state: int
+    nominal_sim_state: int | None
+    t: int
+    command_pose: np.ndarray
+    command_twist: np.ndarray
+    last_control: np.ndarray
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+def resolve_features(obs_features: str | Sequence[str]) -> tuple[str, ...]:
+    """A preset name or a sequence of group names -> the ordered observation keys."""
+    if isinstance(obs_features, str):
+        if obs_features not in FEATURE_PRESETS:
+            raise ValueError(f"obs_features must be a preset in {tuple(FEATURE_PRESETS)} or a "
+                             f"list of groups from {tuple(FEATURE_GROUPS)}; got {obs_features!r}")
+        groups = FEATURE_PRESETS[obs_features]
+    else:
+        groups = tuple(obs_features)
+        bad = [g for g in groups if g not in FEATURE_GROUPS]
+        if bad or not groups:
+            raise ValueError(f"unknown feature groups {bad}; choose from "
+                             f"{tuple(FEATURE_GROUPS)} (or a preset in {tuple(FEATURE_PRESETS)})")
+    return tuple(k for g in FEATURE_GROUPS if g in groups for k in FEATURE_GROUPS[g])
+
+
+def integrate(pose: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
+    """Euler step of a pose (7,) by a world twist (6,): p += v dt, R <- exp(w dt) R."""
+    out = pose.copy()
+    out[:3] += twist[:3] * dt
+    rv = twist[3:] * dt
+    angle = float(np.linalg.norm(rv))
+    if angle > 0:
+        h = 0.5 * angle
+        dq = np.r_[rv / angle * np.sin(h), np.cos(h)]
+        x1, y1, z1, w1 = dq
+        x2, y2, z2, w2 = pose[3:]
+        q = np.array((w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                      w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+                      w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2))
+        out[3:] = q / np.linalg.norm(q)
+    return out
+
+
+def twist_between(a: np.ndarray, b: np.ndarray, dt: float) -> np.ndarray:
+    """World twist (6,) that :func:`integrate` turns ``a`` into ``b`` with (up to rounding)."""
+    ta, tb = F.pose_matrix(a), F.pose_matrix(b)
+    w = F.rotvec(tb[:3, :3] @ ta[:3, :3].T)
+    return np.r_[(b[:3] - a[:3]) / dt, w / dt]
+
+
+class NominalTaskEnv(gym.Env):
+    """Base class of the tasks that hand the policy a planned nominal trajectory.
+
+    Parameters
+    ----------
+    split
+        ``"train"`` or ``"test"`` context distribution (Table 7.4).
+    perturbation
+        ``"none"``, ``"narrow"`` or ``"wide"`` sensing error psi (Table 7.5).
+    obs_features
+        A preset (``"pcip"``, ``"rl"``, ``"rrl"``, ``"pcip_np"``,
+        ``"pcip_nc"``, ``"pcip_nw"``) or a list of feature groups.
+    action_mode
+        ``"residual"``: the action twist is added to the nominal one;
+        ``"absolute"``: the action is the whole twist (the RL baseline).
+    nominal
+        ``"online"``: plan at reset with the task's planner; or a callable
+        ``(env, context_hat, rng) -> NominalTrajectory``.
+    render_mode
+        ``None`` or ``"rgb_array"``.
+    physics
+        Simulation rates.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
+    reward_weights: ClassVar[RewardWeights]
+    # Action scale at |a| = 1: m/s for the first three, rad/s for the last three.
+    action_scale: ClassVar[tuple[float, ...]] = (0.05, 0.05, 0.05, 0.5, 0.5, 0.5)
+
+    def __init__(self, *, split: str = "train", perturbation: str = "narrow",
+                 obs_features: str | Sequence[str] = "pcip", action_mode: str = "residual",
+                 nominal: Any = "online", render_mode: str | None = None,
+                 physics: PhysicsConfig | None = None,
+                 feature_config: FeatureConfig | None = None) -> None:
+        self.split = check_choice("split", split, SPLITS)
+        self.perturbation = check_choice("perturbation", perturbation, PERTURBATIONS)
+        self.action_mode = check_choice("action_mode", action_mode, ACTION_MODES)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
+        if not (nominal == "online" or callable(nominal)):
+            raise ValueError("nominal must be 'online' or a callable (env, context_hat, rng) -> "
+                             f"NominalTrajectory; got {nominal!r}")
+        self.render_mode = render_mode
+        self.nominal_source = nominal
+        self.feature_keys = resolve_features(obs_features)
+        self.fcfg = feature_config or FeatureConfig()
+        self.physics = physics or PhysicsConfig()
+        self.dt = self.physics.control_dt
+        self.world = World(self.physics)
+        self.robot = Panda(self.world, self.robot_base)
+        self._load_scene()
+        self._scale = np.asarray(self.action_scale, dtype=np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
+        self.observation_space = self._make_observation_space()
+        self._episode = -1
+        self._t = 0
+        self.nominal: NominalTrajectory | None = None
+
+    # -- hooks ----------------------------------------------------------------------------
+    robot_base: ClassVar[tuple[float, float, float]] = (-0.55, 0.0, 0.0)
+
+    def _load_scene(self) -> None:
+        """Create the bodies that live for the whole env (table, ...)."""
+        raise NotImplementedError
+
+    def _sample_context(self, rng: np.random.Generator) -> Any:
+        raise NotImplementedError
+
+    def _perturb(self, context: Any, rng: np.random.Generator) -> Any:
+        raise NotImplementedError
+
+    def _initialize_episode(self, context: Any) -> None:
+        """Place bodies for ``context``; set ``goal_pose`` and ``initial_command`` (7,)."""
+        raise NotImplementedError
+
+    def _plan_nominal(self, context_hat: Any, rng: np.random.Generator) -> NominalTrajectory:
+        raise NotImplementedError
+
+    def _evaluate(self) -> dict[str, Any]:
+        """Task figures of the current state; must hold ``success`` (bool)."""
+        raise NotImplementedError
+
+    def _task_reward(self, evaluation: dict[str, Any]) -> float:
+        raise NotImplementedError
+
+    def _manipuland_pose(self) -> np.ndarray:
+        raise NotImplementedError
+
+    keypoints: np.ndarray  # (N, 3) manipuland frame, set by the task
+
+    # -- spaces ---------------------------------------------------------------------------
+    def _make_observation_space(self) -> spaces.Dict:
+        w, n, c = self.fcfg.width, self.fcfg.keypoints, self.fcfg.contact_points
+        shapes = {"robot_config": (9,), "manipuland_pose": (6,), "manipuland_goal": (6,),
+                  "planned_command": (6,), "nominal_command": (w, 6),
+                  "nominal_pose_difference": (w, 6), "pc_difference": (w, n, 3),
+                  "contact_pc": (w, c, 3), "contact_mask": (w, c), "nominal_wrench": (w, 18),
+                  "command_residual": (6,), "critic": (36,)}
+        box = {}
+        for k in self.feature_keys:
+            lo, hi = (0.0, 1.0) if k == "contact_mask" else (-np.inf, np.inf)
+            box[k] = spaces.Box(lo, hi, shapes[k], dtype=np.float32)
+        return spaces.Dict(box)
+
+    # -- episode --------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        self.context = self._sample_context(rng)
+        self.context_hat = (self.context if self.perturbation == "none"
+                            else self._perturb(self.context, rng))
+        self._episode += 1
+        self._initialize_episode(self.context)
+        if self.nominal_source == "online":
+            self.nominal = self._plan_nominal(self.context_hat, rng)
+        else:
+            self.nominal = self.nominal_source(self, self.context_hat, rng)
+            if not isinstance(self.nominal, NominalTrajectory):
+                raise ValueError("the nominal provider must return a NominalTrajectory; got "
+                                 f"{type(self.nominal).__name__}")
+        self._prepare_nominal(self.nominal)
+        self._t = 0
+        # The set-point the scene settled under, which the nominal starts from too.
+        self.command_pose = self.initial_command.copy()
+        self._command_twist = np.zeros(6)
+        self._last_control = np.zeros(7)
+        self._invalid = False
+        obs, ev = self._observe()
+        return obs, self._info(ev, {})
+
+    def _prepare_nominal(self, nom: NominalTrajectory) -> None:
+        te = F.pose_matrix(nom.ee_poses)
+        self._nom_te = te
+        self._nom_command_vec = F.vectorize(F.relative(te, F.pose_matrix(nom.command_poses)))
+        self._nom_clouds = F.transform_points(F.pose_matrix(nom.object_poses), self.keypoints)
+        self._goal_t = F.pose_matrix(nom.goal)
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (6,):
+            raise ValueError(f"action must have shape (6,); got {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action contains NaN or inf; pass finite numbers in [-1, 1] "
+                             "(values outside are clipped)")
+        a = np.clip(a, -1.0, 1.0)
+        ee = self.robot.ee_pose()
+        rot = F.pose_matrix(ee)[:3, :3]
+        twist = np.r_[rot @ (a[:3] * self._scale[:3]), rot @ (a[3:] * self._scale[3:])]
+        nom = self.nominal
+        if self.action_mode == "residual" and self._t < len(nom):
+            twist = twist + nom.command_twists[self._t]
+        self.command_pose = integrate(self.command_pose, twist, self.dt)
+        self._command_twist = twist
+        self.robot.set_target(self.command_pose, twist)
+        self.robot.update_model()
+        control = np.zeros(7)
+        for _ in range(self.physics.substeps):
+            control = self.robot.apply_torques()
+            self.world.step()
+        self._last_control = control
+        self._t += 1
+        obs, ev = self._observe()
+        reward, terms = self._reward(ev)
+        return obs, reward, False, False, self._info(ev, terms)
+
+    # -- observation and reward -----------------------------------------------------------
+    def _observe(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        q, qd = self.robot.joint_state()
+        ee = self.robot.ee_pose()
+        te = F.pose_matrix(ee)
+        te_inv = F.inverse(te)
+        tm = F.pose_matrix(self._manipuland_pose())
+        k_star = F.progress_point(tm, self._nom_clouds, self.keypoints)
+        ev = self._evaluate()
+        ev["k_star"] = k_star
+        ev["ee_position"] = ee[:3]
+        keys = self.feature_keys
+        out: dict[str, np.ndarray] = {}
+        nom_len = len(self.nominal)
+        win = F.window(k_star, nom_len, self.fcfg.n_past, self.fcfg.n_future)
+        man = F.vectorize(te_inv @ tm)
+        goal = F.vectorize(te_inv @ self._goal_t)
+        if "robot_config" in keys:
+            out["robot_config"] = q
+        if "manipuland_pose" in keys:
+            out["manipuland_pose"] = man
+        if "manipuland_goal" in keys:
+            out["manipuland_goal"] = goal
+        if "planned_command" in keys:
+            out["planned_command"] = self._nom_command_vec[min(self._t, nom_len - 1)]
+        if "nominal_command" in keys:
+            out["nominal_command"] = self._nom_command_vec[win]
+        if "nominal_pose_difference" in keys:
+            out["nominal_pose_difference"] = F.vectorize(te_inv[None] @ self._nom_te[win])
+        if "pc_difference" in keys:
+            current = self.keypoints @ tm[:3, :3].T + tm[:3, 3]
+            out["pc_difference"] = (self._nom_clouds[win] - current[None]) @ te[:3, :3]
+        if "contact_pc" in keys:
+            out["contact_pc"] = self.nominal.contact_points[win]
+            out["contact_mask"] = self.nominal.contact_mask[win]
+        if "nominal_wrench" in keys:
+            out["nominal_wrench"] = self.nominal.wrenches[win].reshape(len(win), 18)
+            out["command_residual"] = F.vectorize(te_inv @ F.pose_matrix(self.command_pose))
+        if "critic" in keys:
+            out["critic"] = np.concatenate((q, man, goal, qd, self.robot.ee_twist()))
+        return {k: np.asarray(out[k], dtype=np.float32) for k in keys}, ev
+
+    def _reward(self, ev: dict[str, Any]) -> tuple[float, dict[str, float]]:
+        w = self.reward_weights
+        control = -w.control * float(self._last_control @ self._last_control)
+        track = 0.0
+        if w.track:
+            ref = self.nominal.ee_poses[ev["k_star"], :3]
+            track = -w.track * max(float(np.linalg.norm(ev["ee_position"] - ref)) - w.d_track,
+                                   0.0)
+        task = self._task_reward(ev)
+        terms = {"reward_control": control, "reward_track": track, "reward_task": task}
+        return control + track + task, terms
+
+    def _info(self, ev: dict[str, Any], terms: dict[str, float]) -> dict[str, Any]:
+        info = {k: v for k, v in ev.items() if k != "ee_position"}
+        info.update(terms)
+        info["t"] = self._t
+        info["nominal_length"] = len(self.nominal)
+        return info
+
+    # -- state and rendering ----------------------------------------------------------------
+    def get_state(self) -> EnvState:
+        """Snapshot of the simulation and the episode bookkeeping (same env only)."""
+        return EnvState(self._episode, self.world.save(), None, self._t,
+                        self.command_pose.copy(), self._command_twist.copy(),
+                        self._last_control.copy(), self._state_extras())
+
+    def set_state(self, state: EnvState) -> None:
+        """Restore a :meth:`get_state` snapshot of this env's current episode, bit exact."""
+        if not isinstance(state, EnvState) or state.episode != self._episode:
+            raise ValueError("set_state takes an EnvState from get_state() of this env's "
+                             "current episode (bodies change between episodes)")
+        self.world.restore(state.sim_state)
+        self._t = state.t
+        self.command_pose = state.command_pose.copy()
+        self._command_twist = state.command_twist.copy()
+        self._last_control = state.last_control.copy()
+        self._restore_extras(state.extras)
+        self.robot.set_target(self.command_pose, self._command_twist)
+
+    def _state_extras(self) -> dict[str, Any]:
+        return {"invalid": self._invalid}
+
+    def _restore_extras(self, extras: dict[str, Any]) -> None:
+        self._invalid = extras["invalid"]
+
+    camera_target: ClassVar[tuple[float, float, float]] = (0.0, 0.0, 0.05)
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        return self.world.render(320, 240, self.camera_target)
+
+    def close(self) -> None:
+        self.world.close()
+
+
+__all__ = [
+    "ACTION_MODES",
+    "FEATURE_GROUPS",
+    "FEATURE_PRESETS",
+    "EnvState",
+    "FeatureConfig",
+    "NominalTaskEnv",
+    "RewardWeights",
+    "integrate",
+    "resolve_features",
+    "twist_between",
+]

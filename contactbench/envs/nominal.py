@@ -1,0 +1,87 @@
+"""Nominal trajectories and the providers that make them.
+
+A nominal trajectory is planned for the observed context c^ (thesis section
+7.3.2) and recorded at the env's control rate. Providers are callables
+``(env, context_hat, rng) -> NominalTrajectory``; ``"online"`` plans at
+reset with the task's own planner.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+CONTACT_DISTANCE_M = 1e-3  # d_max of section 7.3.2: points this close are in contact
+
+
+@dataclass(frozen=True, eq=False)
+class NominalTrajectory:
+    """One planned trajectory, per control step k = 0..K-1.
+
+    Attributes
+    ----------
+    dt
+        Control period, s.
+    ee_poses : (K, 7) float64
+        Nominal end-effector (grasp frame) poses T^_e[k], world.
+    command_poses : (K, 7) float64
+        Nominal commanded impedance set-points T^_c[k], world.
+    command_twists : (K, 6) float64
+        World twist of the set-point over step k (linear, angular), used as
+        the nominal twist the residual action is added to.
+    object_poses : (K, 7) float64
+        Nominal manipuland poses T^_m[k], world.
+    contact_points : (K, C, 3) float32
+        Points on the manipuland and the end effector within 1 mm of another
+        body, in the nominal end-effector frame T^_e[k]^-1 (padded).
+    contact_mask : (K, C) float32
+        1 where ``contact_points`` holds a point.
+    wrenches : (K, 3, 6) float64
+        Right finger, left finger, wrist: force (3) then torque (3), N and N m.
+    goal : (7,) float64
+        Manipuland goal pose T_g, world.
+    """
+
+    dt: float
+    ee_poses: np.ndarray
+    command_poses: np.ndarray
+    command_twists: np.ndarray
+    object_poses: np.ndarray
+    contact_points: np.ndarray
+    contact_mask: np.ndarray
+    wrenches: np.ndarray
+    goal: np.ndarray
+
+    def __post_init__(self) -> None:
+        k = len(self.ee_poses)
+        shapes = {"ee_poses": (k, 7), "command_poses": (k, 7), "command_twists": (k, 6),
+                  "object_poses": (k, 7), "wrenches": (k, 3, 6), "goal": (7,)}
+        if k < 1:
+            raise ValueError("a nominal trajectory needs at least one step")
+        for name, shape in shapes.items():
+            arr = np.asarray(getattr(self, name), dtype=np.float64)
+            if arr.shape != shape or not np.all(np.isfinite(arr)):
+                raise ValueError(f"nominal {name} must be finite with shape {shape}; got "
+                                 f"{arr.shape}")
+            object.__setattr__(self, name, arr)
+        cp = np.asarray(self.contact_points, dtype=np.float32)
+        cm = np.asarray(self.contact_mask, dtype=np.float32)
+        if cp.ndim != 3 or cp.shape[0] != k or cp.shape[2] != 3 or cm.shape != cp.shape[:2]:
+            raise ValueError(f"contact_points must be (K, C, 3) and contact_mask (K, C) with "
+                             f"K={k}; got {cp.shape} and {cm.shape}")
+        object.__setattr__(self, "contact_points", cp)
+        object.__setattr__(self, "contact_mask", cm)
+
+    def __len__(self) -> int:
+        return len(self.ee_poses)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every field as an array (for datasets and equality checks)."""
+        return {"dt": np.asarray(self.dt), "ee_poses": self.ee_poses,
+                "command_poses": self.command_poses, "command_twists": self.command_twists,
+                "object_poses": self.object_poses, "contact_points": self.contact_points,
+                "contact_mask": self.contact_mask, "wrenches": self.wrenches, "goal": self.goal}
+
+
+__all__ = ["CONTACT_DISTANCE_M", "NominalTrajectory"]

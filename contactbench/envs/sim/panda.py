@@ -1,0 +1,247 @@
+"""Franka Panda (pybullet_data) with a task-space impedance controller.
+
+The controller (thesis section 7.3.2, "tracked by a task-space impedance
+controller") renders a spring-damper at the grasp frame between the fingers:
+
+    F = K e + D (v_d - v),   tau = J^T F + g(q) + N^T tau_null,
+
+with e the pose error to the target (position, then rotation vector of
+R_target R^T), v = J qdot, D = 2 zeta sqrt(K diag(Lambda)) per axis
+(Lambda the operational-space inertia), and a null-space pull to the home
+posture. J, Lambda and g are refreshed once per control step; e and v every
+physics step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as pb
+
+from contactbench.envs.sim.world import World
+
+ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
+FINGER_JOINTS = (9, 10)
+HAND_JOINT = 8  # fixed joint link8 -> hand: the wrist force/torque sensor
+LEFT_FINGER, RIGHT_FINGER = 9, 10
+EE_LINK = 11  # panda_grasptarget: between the fingertips
+HOME_Q = (0.0, -0.2, 0.0, -2.3, 0.0, 2.1, 0.785)
+Q_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
+Q_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
+TORQUE_LIMITS = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+
+
+@dataclass(frozen=True)
+class ImpedanceGains:
+    """Task-space stiffness and damping.
+
+    Attributes
+    ----------
+    stiffness : (6,) N/m for x, y, z, then N m/rad for the three rotations.
+        IndustReal's task-space gains (1000 N/m, 50 N m/rad), which the
+        thesis' Insert task inherits.
+    damping_ratio
+        zeta; 1 is critical damping of each axis' own inertia.
+    null_stiffness, null_damping
+        Joint-space pull towards the home posture, N m/rad and N m s/rad.
+    """
+
+    stiffness: tuple[float, ...] = (1000.0, 1000.0, 1000.0, 50.0, 50.0, 50.0)
+    damping_ratio: float = 1.0
+    null_stiffness: float = 10.0
+    null_damping: float = 1.0
+
+    def __post_init__(self) -> None:
+        if len(self.stiffness) != 6 or min(self.stiffness) <= 0 or self.damping_ratio < 0:
+            raise ValueError("stiffness must be 6 positive numbers and damping_ratio >= 0; "
+                             f"got {self.stiffness!r}, {self.damping_ratio!r}")
+
+
+def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
+    """Rotation vector of a 3x3 rotation (numpy, no validation: hot loop)."""
+    c = (np.trace(r) - 1.0) * 0.5
+    c = min(1.0, max(-1.0, c))
+    w = np.array((r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]))
+    s = 0.5 * np.linalg.norm(w)
+    angle = np.arctan2(s, c)
+    if s < 1e-9:
+        return 0.5 * w
+    return w * (angle / (2.0 * s))
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    return np.asarray(pb.getMatrixFromQuaternion(list(q)), dtype=np.float64).reshape(3, 3)
+
+
+class Panda:
+    """A fixed-base Panda in a :class:`World`, torque-controlled through impedance.
+
+    Parameters
+    ----------
+    world
+        The world to load into.
+    base_position : (3,) world position of the robot base.
+    gains
+        Impedance gains.
+    """
+
+    def __init__(self, world: World, base_position=(0.0, 0.0, 0.0),
+                 gains: ImpedanceGains | None = None) -> None:
+        self.world = world
+        self.cid = world.client
+        self.gains = gains or ImpedanceGains()
+        self.body = world.load_urdf("franka_panda/panda.urdf", base_position, fixed=True,
+                                    flags=pb.URDF_USE_INERTIA_FROM_FILE)
+        self.stiffness = np.asarray(self.gains.stiffness, dtype=np.float64)
+        self.home = np.asarray(HOME_Q, dtype=np.float64)
+        pb.enableJointForceTorqueSensor(self.body, HAND_JOINT, 1, physicsClientId=self.cid)
+        for link in (LEFT_FINGER, RIGHT_FINGER):
+            world.set_dynamics(self.body, link, lateralFriction=1.0, spinningFriction=0.001)
+        self._target_pos = np.zeros(3)
+        self._target_rot = np.eye(3)
+        self._target_twist = np.zeros(6)
+        self._jac = np.zeros((6, 7))
+        self._lam_diag = np.ones(6)
+        self._lam_j_minv = np.zeros((6, 7))
+        self._gravity = np.zeros(7)
+        self._finger_q = np.zeros(2)
+        self.finger_force = 40.0
+        self.finger_target = 0.0
+        self.last_torque = np.zeros(7)
+
+    # -- state ---------------------------------------------------------------------------
+    def reset(self, q: np.ndarray, finger_width: float) -> None:
+        """Joint positions (7,), gripper opening (m, both fingers), zero velocity."""
+        for j, v in zip(ARM_JOINTS, q, strict=True):
+            pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.cid)
+        for j in FINGER_JOINTS:
+            pb.resetJointState(self.body, j, finger_width / 2, 0.0, physicsClientId=self.cid)
+        # Torque control needs Bullet's default velocity motors switched off.
+        pb.setJointMotorControlArray(self.body, list(ARM_JOINTS), pb.VELOCITY_CONTROL,
+                                     forces=[0.0] * 7, physicsClientId=self.cid)
+        self.finger_target = finger_width / 2
+        self.last_torque = np.zeros(7)
+
+    def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions (9,) and velocities (9,): 7 arm joints, then the two fingers."""
+        s = pb.getJointStates(self.body, list(ARM_JOINTS + FINGER_JOINTS),
+                              physicsClientId=self.cid)
+        return (np.array([x[0] for x in s], dtype=np.float64),
+                np.array([x[1] for x in s], dtype=np.float64))
+
+    def ee_pose(self) -> np.ndarray:
+        """(7,) grasp-frame pose, world."""
+        ls = pb.getLinkState(self.body, EE_LINK, computeForwardKinematics=1,
+                             physicsClientId=self.cid)
+        return np.array((*ls[4], *ls[5]), dtype=np.float64)
+
+    def ee_twist(self) -> np.ndarray:
+        """(6,) grasp-frame linear and angular velocity, world."""
+        ls = pb.getLinkState(self.body, EE_LINK, computeLinkVelocity=1,
+                             computeForwardKinematics=1, physicsClientId=self.cid)
+        return np.array((*ls[6], *ls[7]), dtype=np.float64)
+
+    def link_pose(self, link: int) -> np.ndarray:
+        ls = pb.getLinkState(self.body, link, computeForwardKinematics=1,
+                             physicsClientId=self.cid)
+        return np.array((*ls[4], *ls[5]), dtype=np.float64)
+
+    def ik(self, pose: np.ndarray, rest: np.ndarray | None = None) -> np.ndarray:
+        """Arm joint positions (7,) placing the grasp frame at ``pose`` (7,).
+
+        pybullet's IK starts from the current joint state, so this moves the
+        arm to ``rest`` (default home) first: use it to set up, not mid-episode.
+        """
+        rest = self.home if rest is None else rest
+        for j, v in zip(ARM_JOINTS, rest, strict=True):
+            pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.cid)
+        q = pb.calculateInverseKinematics(
+            self.body, EE_LINK, list(pose[:3]), list(pose[3:]),
+            # pybullet wants one entry per movable joint (9) or ignores the limits.
+            lowerLimits=[*Q_LOWER, 0.0, 0.0], upperLimits=[*Q_UPPER, 0.04, 0.04],
+            jointRanges=[*(np.subtract(Q_UPPER, Q_LOWER)), 0.04, 0.04],
+            restPoses=[*rest, 0.02, 0.02],
+            maxNumIterations=200, residualThreshold=1e-9, physicsClientId=self.cid)
+        return np.asarray(q[:7], dtype=np.float64)
+
+    # -- control -------------------------------------------------------------------------
+    def set_target(self, pose: np.ndarray, twist: np.ndarray | None = None) -> None:
+        """Impedance set-point: (7,) grasp-frame pose and (6,) its world twist.
+
+        The twist feeds the damper forward (F = K e + D (v_d - v)); without
+        it a 0.1 m/s target lags by about 2 cm at these gains (measured).
+        """
+        self._target_pos = np.asarray(pose[:3], dtype=np.float64)
+        self._target_rot = quat_to_matrix(pose[3:])
+        self._target_twist = np.zeros(6) if twist is None else np.asarray(twist, np.float64)
+
+    def update_model(self) -> None:
+        """Refresh J, Lambda and g(q) (once per control step)."""
+        q, _ = self.joint_state()
+        ql = q.tolist()
+        zero = [0.0] * 9
+        lin, ang = pb.calculateJacobian(self.body, EE_LINK, [0.0, 0.0, 0.0], ql, zero, zero,
+                                        physicsClientId=self.cid)
+        jac = np.vstack((np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]))
+        mass = np.asarray(pb.calculateMassMatrix(self.body, ql, physicsClientId=self.cid))[:7, :7]
+        minv = np.linalg.inv(mass)
+        lam = np.linalg.inv(jac @ minv @ jac.T + 1e-6 * np.eye(6))
+        self._jac = jac
+        self._lam_diag = np.clip(np.diag(lam), 1e-4, None)
+        self._lam_j_minv = lam @ jac @ minv  # dynamically consistent J^{+T}
+        self._gravity = np.asarray(pb.calculateInverseDynamics(
+            self.body, ql, zero, zero, physicsClientId=self.cid))[:7]
+
+    def apply_torques(self) -> np.ndarray:
+        """Compute and send the impedance torques for this physics step; returns tau - g (7,)."""
+        s = pb.getJointStates(self.body, list(ARM_JOINTS), physicsClientId=self.cid)
+        q = np.array([x[0] for x in s])
+        qd = np.array([x[1] for x in s])
+        ls = pb.getLinkState(self.body, EE_LINK, computeForwardKinematics=1,
+                             physicsClientId=self.cid)
+        pos = np.asarray(ls[4])
+        rot = quat_to_matrix(ls[5])
+        err = np.empty(6)
+        err[:3] = self._target_pos - pos
+        err[3:] = _rotvec_from_matrix(self._target_rot @ rot.T)
+        vel = self._jac @ qd
+        damping = 2.0 * self.gains.damping_ratio * np.sqrt(self.stiffness * self._lam_diag)
+        force = self.stiffness * err + damping * (self._target_twist - vel)
+        tau_task = self._jac.T @ force
+        tau_null = self.gains.null_stiffness * (self.home - q) - self.gains.null_damping * qd
+        tau_null = tau_null - self._jac.T @ (self._lam_j_minv @ tau_null)
+        tau = np.clip(tau_task + tau_null, -TORQUE_LIMITS, TORQUE_LIMITS)
+        pb.setJointMotorControlArray(self.body, list(ARM_JOINTS), pb.TORQUE_CONTROL,
+                                     forces=(tau + self._gravity).tolist(),
+                                     physicsClientId=self.cid)
+        self.last_torque = tau
+        return tau
+
+    def command_gripper(self, width: float, force: float | None = None) -> None:
+        """Position-controlled fingers closing to ``width`` (m) with at most ``force`` N each."""
+        self.finger_target = width / 2
+        if force is not None:
+            self.finger_force = force
+        pb.setJointMotorControlArray(self.body, list(FINGER_JOINTS), pb.POSITION_CONTROL,
+                                     targetPositions=[self.finger_target] * 2,
+                                     forces=[self.finger_force] * 2, physicsClientId=self.cid)
+
+    # -- sensing -------------------------------------------------------------------------
+    def wrist_wrench(self) -> np.ndarray:
+        """(6,) reaction force and torque at the hand joint (the wrist sensor), joint frame."""
+        return np.asarray(pb.getJointState(self.body, HAND_JOINT,
+                                           physicsClientId=self.cid)[2], dtype=np.float64)
+
+    def finger_wrench(self, link: int, other: int, about: np.ndarray) -> np.ndarray:
+        """(6,) world force and torque about ``about`` (3,) that body ``other`` exerts on a finger."""
+        cps = pb.getContactPoints(self.body, other, link, -1, physicsClientId=self.cid)
+        out = np.zeros(6)
+        for c in cps:
+            f = c[9] * np.asarray(c[7]) + c[10] * np.asarray(c[11]) + c[12] * np.asarray(c[13])
+            out[:3] += f
+            out[3:] += np.cross(np.asarray(c[5]) - about, f)
+        return out
+
+
+__all__ = ["EE_LINK", "HOME_Q", "ImpedanceGains", "LEFT_FINGER", "Panda", "RIGHT_FINGER"]
