@@ -7,4 +7,8 @@ try:
 except PackageNotFoundError:  # running from a source tree without installing
     __version__ = "0.0.0+unknown"
 
+from contactbench.envs.registry import register_all as _register_all
+
+_register_all()
+
 __all__ = ["__version__"]

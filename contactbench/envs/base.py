@@ -269,7 +269,8 @@ class NominalTaskEnv(gym.Env):
         te = F.pose_matrix(nom.ee_poses)
         self._nom_te = te
         self._nom_command_vec = F.vectorize(F.relative(te, F.pose_matrix(nom.command_poses)))
-        self._nom_clouds = F.transform_points(F.pose_matrix(nom.object_poses), self.keypoints)
+        self._nom_clouds = np.ascontiguousarray(
+            F.transform_points(F.pose_matrix(nom.object_poses), self.keypoints))
         self._goal_t = F.pose_matrix(nom.goal)
 
     def step(self, action):
@@ -312,23 +313,25 @@ class NominalTaskEnv(gym.Env):
         ev["k_star"] = k_star
         ev["ee_position"] = ee[:3]
         keys = self.feature_keys
-        out: dict[str, np.ndarray] = {}
         nom_len = len(self.nominal)
         win = F.window(k_star, nom_len, self.fcfg.n_past, self.fcfg.n_future)
-        man = F.vectorize(te_inv @ tm)
-        goal = F.vectorize(te_inv @ self._goal_t)
+        # One batched rotation-vector call for every relative transform.
+        rel = [te_inv @ tm, te_inv @ self._goal_t, te_inv @ F.pose_matrix(self.command_pose)]
+        rel.extend(te_inv @ self._nom_te[win])
+        vec = F.vectorize(np.stack(rel))
+        out: dict[str, np.ndarray] = {}
         if "robot_config" in keys:
             out["robot_config"] = q
         if "manipuland_pose" in keys:
-            out["manipuland_pose"] = man
+            out["manipuland_pose"] = vec[0]
         if "manipuland_goal" in keys:
-            out["manipuland_goal"] = goal
+            out["manipuland_goal"] = vec[1]
         if "planned_command" in keys:
             out["planned_command"] = self._nom_command_vec[min(self._t, nom_len - 1)]
         if "nominal_command" in keys:
             out["nominal_command"] = self._nom_command_vec[win]
         if "nominal_pose_difference" in keys:
-            out["nominal_pose_difference"] = F.vectorize(te_inv[None] @ self._nom_te[win])
+            out["nominal_pose_difference"] = vec[3:]
         if "pc_difference" in keys:
             current = self.keypoints @ tm[:3, :3].T + tm[:3, 3]
             out["pc_difference"] = (self._nom_clouds[win] - current[None]) @ te[:3, :3]
@@ -337,9 +340,9 @@ class NominalTaskEnv(gym.Env):
             out["contact_mask"] = self.nominal.contact_mask[win]
         if "nominal_wrench" in keys:
             out["nominal_wrench"] = self.nominal.wrenches[win].reshape(len(win), 18)
-            out["command_residual"] = F.vectorize(te_inv @ F.pose_matrix(self.command_pose))
+            out["command_residual"] = vec[2]
         if "critic" in keys:
-            out["critic"] = np.concatenate((q, man, goal, qd, self.robot.ee_twist()))
+            out["critic"] = np.concatenate((q, vec[0], vec[1], qd, self.robot.ee_twist()))
         return {k: np.asarray(out[k], dtype=np.float32) for k in keys}, ev
 
     def _reward(self, ev: dict[str, Any]) -> tuple[float, dict[str, float]]:

@@ -7,6 +7,27 @@ hot loop (no validation beyond shapes the caller guarantees).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _pose_matrix_kernel(p):
+    n = p.shape[0]
+    out = np.zeros((n, 4, 4))
+    for i in range(n):
+        x, y, z, w = p[i, 3], p[i, 4], p[i, 5], p[i, 6]
+        out[i, 0, 0] = 1 - 2 * (y * y + z * z)
+        out[i, 0, 1] = 2 * (x * y - z * w)
+        out[i, 0, 2] = 2 * (x * z + y * w)
+        out[i, 1, 0] = 2 * (x * y + z * w)
+        out[i, 1, 1] = 1 - 2 * (x * x + z * z)
+        out[i, 1, 2] = 2 * (y * z - x * w)
+        out[i, 2, 0] = 2 * (x * z - y * w)
+        out[i, 2, 1] = 2 * (y * z + x * w)
+        out[i, 2, 2] = 1 - 2 * (x * x + y * y)
+        out[i, 0, 3], out[i, 1, 3], out[i, 2, 3] = p[i, 0], p[i, 1], p[i, 2]
+        out[i, 3, 3] = 1.0
+    return out
 
 
 def pose_matrix(poses: np.ndarray) -> np.ndarray:
@@ -14,27 +35,15 @@ def pose_matrix(poses: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    poses : (..., 7) float64, [x, y, z, qx, qy, qz, qw]
+    poses : (..., 7) float64, [x, y, z, qx, qy, qz, qw], unit quaternions
 
     Returns
     -------
     (..., 4, 4) float64
     """
     p = np.asarray(poses, dtype=np.float64)
-    x, y, z, w = p[..., 3], p[..., 4], p[..., 5], p[..., 6]
-    out = np.zeros((*p.shape[:-1], 4, 4))
-    out[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    out[..., 0, 1] = 2 * (x * y - z * w)
-    out[..., 0, 2] = 2 * (x * z + y * w)
-    out[..., 1, 0] = 2 * (x * y + z * w)
-    out[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    out[..., 1, 2] = 2 * (y * z - x * w)
-    out[..., 2, 0] = 2 * (x * z - y * w)
-    out[..., 2, 1] = 2 * (y * z + x * w)
-    out[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    out[..., :3, 3] = p[..., :3]
-    out[..., 3, 3] = 1.0
-    return out
+    flat = np.ascontiguousarray(p.reshape(-1, 7))
+    return _pose_matrix_kernel(flat).reshape(*p.shape[:-1], 4, 4)
 
 
 def inverse(t: np.ndarray) -> np.ndarray:
@@ -52,25 +61,40 @@ def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return inverse(a) @ b
 
 
+@njit(cache=True)
+def _rotvec_kernel(m):
+    n = m.shape[0]
+    out = np.empty((n, 3))
+    for i in range(n):
+        wx = m[i, 2, 1] - m[i, 1, 2]
+        wy = m[i, 0, 2] - m[i, 2, 0]
+        wz = m[i, 1, 0] - m[i, 0, 1]
+        c = min(1.0, max(-1.0, (m[i, 0, 0] + m[i, 1, 1] + m[i, 2, 2] - 1.0) * 0.5))
+        s = 0.5 * np.sqrt(wx * wx + wy * wy + wz * wz)
+        angle = np.arctan2(s, c)
+        if s >= 1e-6:
+            f = angle / (2.0 * s)
+            out[i, 0], out[i, 1], out[i, 2] = wx * f, wy * f, wz * f
+        elif c > 0:
+            out[i, 0], out[i, 1], out[i, 2] = 0.5 * wx, 0.5 * wy, 0.5 * wz
+        else:
+            # Near pi the skew part vanishes: take the axis from the symmetric part.
+            k = 0
+            if m[i, 1, 1] > m[i, k, k]:
+                k = 1
+            if m[i, 2, 2] > m[i, k, k]:
+                k = 2
+            norm = np.sqrt(2.0 * (1.0 + m[i, k, k]))
+            for a in range(3):
+                out[i, a] = angle * (m[i, a, k] + (1.0 if a == k else 0.0)) / norm
+    return out
+
+
 def rotvec(r: np.ndarray) -> np.ndarray:
     """Rotation vectors (..., 3) of rotation matrices (..., 3, 3)."""
     r = np.asarray(r, dtype=np.float64)
-    shape = r.shape[:-2]
-    m = r.reshape(-1, 3, 3)
-    w = np.stack((m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0], m[:, 1, 0] - m[:, 0, 1]),
-                 axis=-1)
-    c = np.clip((np.trace(m, axis1=-2, axis2=-1) - 1.0) * 0.5, -1.0, 1.0)
-    s = 0.5 * np.linalg.norm(w, axis=-1)
-    angle = np.arctan2(s, c)
-    small = s < 1e-6
-    scale = np.where(small, 0.5, angle / (2.0 * np.where(small, 1.0, s)))
-    out = w * scale[:, None]
-    # Near pi the skew part vanishes: take the axis from the symmetric part.
-    for i in np.flatnonzero(small & (c < 0)):
-        k = int(np.argmax(np.diag(m[i])))
-        axis = (m[i][:, k] + np.eye(3)[k]) / np.sqrt(2.0 * (1.0 + m[i][k, k]))
-        out[i] = angle[i] * axis
-    return out.reshape(*shape, 3)
+    flat = np.ascontiguousarray(r.reshape(-1, 3, 3))
+    return _rotvec_kernel(flat).reshape(*r.shape[:-2], 3)
 
 
 def vectorize(t: np.ndarray) -> np.ndarray:
@@ -92,6 +116,27 @@ def transform_points(t: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.einsum("...ij,nj->...ni", t[..., :3, :3], points) + t[..., None, :3, 3]
 
 
+@njit(cache=True)
+def _progress_kernel(clouds, rot, trans, keypoints):
+    k_n, n = clouds.shape[0], clouds.shape[1]
+    cur = np.empty((n, 3))
+    for i in range(n):
+        for a in range(3):
+            cur[i, a] = (rot[a, 0] * keypoints[i, 0] + rot[a, 1] * keypoints[i, 1]
+                         + rot[a, 2] * keypoints[i, 2] + trans[a])
+    best, best_k = np.inf, 0
+    for k in range(k_n):
+        total = 0.0
+        for i in range(n):
+            dx = clouds[k, i, 0] - cur[i, 0]
+            dy = clouds[k, i, 1] - cur[i, 1]
+            dz = clouds[k, i, 2] - cur[i, 2]
+            total += np.sqrt(dx * dx + dy * dy + dz * dz)
+        if total < best:  # strict: ties keep the earliest knot
+            best, best_k = total, k
+    return best_k
+
+
 def progress_point(object_pose: np.ndarray, nominal_clouds: np.ndarray,
                    keypoints: np.ndarray) -> int:
     """Eq. 7.2: k* = argmin_k d(T_m[t] P_m, T^_m[k] P_m).
@@ -99,8 +144,9 @@ def progress_point(object_pose: np.ndarray, nominal_clouds: np.ndarray,
     Parameters
     ----------
     object_pose : (4, 4) current manipuland pose T_m[t]
-    nominal_clouds : (K, N, 3) keypoints P_m placed at every nominal pose
-    keypoints : (N, 3) P_m, object frame
+    nominal_clouds : (K, N, 3) float64, C-contiguous: keypoints P_m placed at
+        every nominal pose
+    keypoints : (N, 3) float64, P_m, object frame
 
     Returns
     -------
@@ -108,9 +154,8 @@ def progress_point(object_pose: np.ndarray, nominal_clouds: np.ndarray,
         The knot whose cloud has the smallest mean point-to-point distance
         (correspondences known); ties go to the earliest knot.
     """
-    current = keypoints @ object_pose[:3, :3].T + object_pose[:3, 3]
-    d = np.linalg.norm(nominal_clouds - current[None], axis=-1).mean(axis=1)
-    return int(np.argmin(d))
+    return int(_progress_kernel(nominal_clouds, np.ascontiguousarray(object_pose[:3, :3]),
+                                np.ascontiguousarray(object_pose[:3, 3]), keypoints))
 
 
 def window(k_star: int, length: int, n_past: int = 0, n_future: int = 1) -> np.ndarray:

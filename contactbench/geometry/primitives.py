@@ -8,8 +8,30 @@ affordable resolution would blur the 0.06-0.26 mm clearances.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from contactbench.geometry.sdf import check_points
+
+
+@njit(cache=True)
+def _box(p, hx, hy, hz):
+    out = np.empty(len(p))
+    for i in range(len(p)):
+        qx, qy, qz = abs(p[i, 0]) - hx, abs(p[i, 1]) - hy, abs(p[i, 2]) - hz
+        ox, oy, oz = max(qx, 0.0), max(qy, 0.0), max(qz, 0.0)
+        out[i] = np.sqrt(ox * ox + oy * oy + oz * oz) + min(max(qx, max(qy, qz)), 0.0)
+    return out
+
+
+@njit(cache=True)
+def _cylinder(p, r, hh):
+    out = np.empty(len(p))
+    for i in range(len(p)):
+        a = np.sqrt(p[i, 0] * p[i, 0] + p[i, 1] * p[i, 1]) - r
+        b = abs(p[i, 2]) - hh
+        oa, ob = max(a, 0.0), max(b, 0.0)
+        out[i] = np.sqrt(oa * oa + ob * ob) + min(max(a, b), 0.0)
+    return out
 
 
 def box_sdf(points: np.ndarray, extents) -> np.ndarray:
@@ -28,10 +50,7 @@ def box_sdf(points: np.ndarray, extents) -> np.ndarray:
     half = 0.5 * np.asarray(extents, dtype=np.float64)
     if half.shape != (3,) or np.any(half <= 0):
         raise ValueError(f"extents must be 3 positive lengths; got {extents!r}")
-    q = np.abs(p) - half
-    outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
-    inside = np.minimum(q.max(axis=1), 0.0)
-    return outside + inside
+    return _box(p, half[0], half[1], half[2])
 
 
 def cylinder_sdf(points: np.ndarray, radius: float, height: float) -> np.ndarray:
@@ -50,8 +69,7 @@ def cylinder_sdf(points: np.ndarray, radius: float, height: float) -> np.ndarray
     p = check_points(points)
     if not (radius > 0 and height > 0):
         raise ValueError(f"radius and height must be > 0; got {radius!r}, {height!r}")
-    d = np.stack((np.hypot(p[:, 0], p[:, 1]) - radius, np.abs(p[:, 2]) - 0.5 * height), axis=1)
-    return np.linalg.norm(np.maximum(d, 0.0), axis=1) + np.minimum(d.max(axis=1), 0.0)
+    return _cylinder(p, float(radius), 0.5 * float(height))
 
 
 __all__ = ["box_sdf", "cylinder_sdf"]

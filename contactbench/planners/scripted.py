@@ -42,7 +42,8 @@ class InsertionScript:
         Set-point speed straight down the socket axis, m/s.
     overshoot
         The set-point goes this far below the hole floor so the impedance
-        presses the peg onto it (about 5 N at 1000 N/m), m.
+        presses the peg onto it (2 N at 1000 N/m; 5 N pushed the 8 mm pegs
+        0.75 mm into the floor at 250 Hz, measured), m.
     hold_s
         Hold at the end, s.
     """
@@ -55,7 +56,7 @@ class InsertionScript:
     align_gain: float = 1.0
     max_wait_s: float = 2.0
     insert_speed: float = 0.02
-    overshoot: float = 0.005
+    overshoot: float = 0.002
     hold_s: float = 0.2
 
     def __post_init__(self) -> None:
@@ -154,8 +155,8 @@ class ScriptedInsertion:
         self._slerp = Slerp([0.0, 1.0], Rotation.from_quat([self.start[3:], self.pre_insert[3:]]))
         self.n_insert = int(np.ceil((depth + script.overshoot) / (script.insert_speed * dt)))
         self.insert_length = depth + script.overshoot
-        self.n_wait_max = int(round(script.max_wait_s / dt))
-        self.n_hold = int(round(script.hold_s / dt))
+        self.n_wait_max = round(script.max_wait_s / dt)
+        self.n_hold = round(script.hold_s / dt)
         self.phase = Phase.APPROACH
         self._k = 0
 

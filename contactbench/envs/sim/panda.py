@@ -5,8 +5,8 @@ controller") renders a spring-damper at the grasp frame between the fingers:
 
     F = K e + D (v_d - v),   tau = J^T F + g(q) + N^T tau_null,
 
-with e the pose error to the target (position, then rotation vector of
-R_target R^T), v = J qdot, D = 2 zeta sqrt(K diag(Lambda)) per axis
+with e the pose error to the target (position, then 2 sign(w) vec(q_t q^-1)
+for the rotation), v = J qdot, D = 2 zeta sqrt(K diag(Lambda)) per axis
 (Lambda the operational-space inertia), and a null-space pull to the home
 posture. J, Lambda and g are refreshed once per control step; e and v every
 physics step.
@@ -14,7 +14,11 @@ physics step.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import re
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pybullet as pb
@@ -30,6 +34,45 @@ HOME_Q = (0.0, -0.2, 0.0, -2.3, 0.0, 2.1, 0.785)
 Q_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
 Q_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
 TORQUE_LIMITS = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
+
+
+# Finger collision pads, finger-link frame: 18 mm wide, 8 mm thick, the last
+# 20 mm of the finger (z 0.035-0.055; the tip is at 0.056), inner face 1.1 mm
+# inside the link origin, where pybullet_data's finger hull touches a grasped
+# part (measured). A box pad against a box or cylinder costs a third of the
+# hull's convex-convex contact per physics step (272 -> 96 us with a grasped
+# peg, measured) and gives a flat, known grasp surface.
+PAD_SIZE = (0.018, 0.008, 0.020)
+PAD_CENTRE_Z = 0.045
+PAD_INSET = 0.0011
+
+
+def _pad_collision(sign: int) -> str:
+    y = sign * (PAD_SIZE[1] / 2 - PAD_INSET)
+    sx, sy, sz = PAD_SIZE
+    return (f'<collision><origin rpy="0 0 0" xyz="0 {y:.6f} {PAD_CENTRE_Z}"/>'
+            f'<geometry><box size="{sx} {sy} {sz}"/></geometry></collision>')
+
+
+def panda_urdf(data_path: str) -> str:
+    """pybullet_data's Panda with box finger pads (written once to the cache)."""
+    src = Path(data_path) / "franka_panda" / "panda.urdf"
+    text = src.read_text()
+    text = text.replace("package://meshes/", str(src.parent / "meshes") + "/")
+    for link, sign in (("panda_leftfinger", 1), ("panda_rightfinger", -1)):
+        pattern = rf'(<link name="{link}">.*?)<collision>.*?</collision>'
+        text = re.sub(pattern, lambda m, s=sign: m.group(1) + _pad_collision(s), text,
+                      count=1, flags=re.S)
+    digest = hashlib.sha1(text.encode()).hexdigest()[:12]
+    root = os.environ.get("CONTACTBENCH_CACHE")
+    base = Path(root) if root else Path.home() / ".cache" / "contactbench"
+    out = base / "urdf" / f"panda_pads_{digest}.urdf"
+    if not out.exists():
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(text)
+        tmp.replace(out)  # atomic: parallel envs may write at once
+    return str(out)
 
 
 @dataclass(frozen=True)
@@ -58,18 +101,6 @@ class ImpedanceGains:
                              f"got {self.stiffness!r}, {self.damping_ratio!r}")
 
 
-def _rotvec_from_matrix(r: np.ndarray) -> np.ndarray:
-    """Rotation vector of a 3x3 rotation (numpy, no validation: hot loop)."""
-    c = (np.trace(r) - 1.0) * 0.5
-    c = min(1.0, max(-1.0, c))
-    w = np.array((r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]))
-    s = 0.5 * np.linalg.norm(w)
-    angle = np.arctan2(s, c)
-    if s < 1e-9:
-        return 0.5 * w
-    return w * (angle / (2.0 * s))
-
-
 def quat_to_matrix(q) -> np.ndarray:
     return np.asarray(pb.getMatrixFromQuaternion(list(q)), dtype=np.float64).reshape(3, 3)
 
@@ -91,19 +122,22 @@ class Panda:
         self.world = world
         self.cid = world.client
         self.gains = gains or ImpedanceGains()
-        self.body = world.load_urdf("franka_panda/panda.urdf", base_position, fixed=True,
+        self.body = world.load_urdf(panda_urdf(world.data_path), base_position, fixed=True,
                                     flags=pb.URDF_USE_INERTIA_FROM_FILE)
         self.stiffness = np.asarray(self.gains.stiffness, dtype=np.float64)
         self.home = np.asarray(HOME_Q, dtype=np.float64)
         pb.enableJointForceTorqueSensor(self.body, HAND_JOINT, 1, physicsClientId=self.cid)
         for link in (LEFT_FINGER, RIGHT_FINGER):
             world.set_dynamics(self.body, link, lateralFriction=1.0, spinningFriction=0.001)
+        self._arm = list(ARM_JOINTS)
         self._target_pos = np.zeros(3)
-        self._target_rot = np.eye(3)
+        self._target_quat = (0.0, 0.0, 0.0, 1.0)
         self._target_twist = np.zeros(6)
         self._jac = np.zeros((6, 7))
-        self._lam_diag = np.ones(6)
-        self._lam_j_minv = np.zeros((6, 7))
+        self._a = np.zeros((7, 6))
+        self._c = np.zeros((7, 7))
+        self._n_k = np.zeros((7, 7))
+        self._b = np.zeros(7)
         self._gravity = np.zeros(7)
         self._finger_q = np.zeros(2)
         self.finger_force = 40.0
@@ -173,11 +207,17 @@ class Panda:
         it a 0.1 m/s target lags by about 2 cm at these gains (measured).
         """
         self._target_pos = np.asarray(pose[:3], dtype=np.float64)
-        self._target_rot = quat_to_matrix(pose[3:])
+        self._target_quat = tuple(float(v) for v in pose[3:])
         self._target_twist = np.zeros(6) if twist is None else np.asarray(twist, np.float64)
 
     def update_model(self) -> None:
-        """Refresh J, Lambda and g(q) (once per control step)."""
+        """Refresh J, Lambda, g(q) and the torque map for this control step.
+
+        Within a control step the torque is affine in the per-physics-step
+        measurements: tau = A e - C qd - N_k q + b, with e the pose error.
+        Folding J, K, D and the null-space projector into A, C, N_k and b
+        here leaves three small mat-vecs per physics step.
+        """
         q, _ = self.joint_state()
         ql = q.tolist()
         zero = [0.0] * 9
@@ -187,32 +227,41 @@ class Panda:
         mass = np.asarray(pb.calculateMassMatrix(self.body, ql, physicsClientId=self.cid))[:7, :7]
         minv = np.linalg.inv(mass)
         lam = np.linalg.inv(jac @ minv @ jac.T + 1e-6 * np.eye(6))
-        self._jac = jac
-        self._lam_diag = np.clip(np.diag(lam), 1e-4, None)
-        self._lam_j_minv = lam @ jac @ minv  # dynamically consistent J^{+T}
-        self._gravity = np.asarray(pb.calculateInverseDynamics(
+        gravity = np.asarray(pb.calculateInverseDynamics(
             self.body, ql, zero, zero, physicsClientId=self.cid))[:7]
+        g = self.gains
+        damping = 2.0 * g.damping_ratio * np.sqrt(self.stiffness * np.clip(np.diag(lam), 1e-4,
+                                                                           None))
+        null_t = np.eye(7) - jac.T @ (lam @ jac @ minv)  # dynamically consistent N^T
+        jt_d = jac.T * damping
+        self._jac = jac
+        self._a = jac.T * self.stiffness
+        self._c = jt_d @ jac + g.null_damping * null_t
+        self._n_k = g.null_stiffness * null_t
+        self._b = jt_d @ self._target_twist + self._n_k @ self.home
+        self._gravity = gravity
 
     def apply_torques(self) -> np.ndarray:
-        """Compute and send the impedance torques for this physics step; returns tau - g (7,)."""
-        s = pb.getJointStates(self.body, list(ARM_JOINTS), physicsClientId=self.cid)
+        """Send the impedance torques for this physics step; returns tau - g (7,)."""
+        s = pb.getJointStates(self.body, self._arm, physicsClientId=self.cid)
         q = np.array([x[0] for x in s])
         qd = np.array([x[1] for x in s])
         ls = pb.getLinkState(self.body, EE_LINK, computeForwardKinematics=1,
                              physicsClientId=self.cid)
-        pos = np.asarray(ls[4])
-        rot = quat_to_matrix(ls[5])
-        err = np.empty(6)
-        err[:3] = self._target_pos - pos
-        err[3:] = _rotvec_from_matrix(self._target_rot @ rot.T)
-        vel = self._jac @ qd
-        damping = 2.0 * self.gains.damping_ratio * np.sqrt(self.stiffness * self._lam_diag)
-        force = self.stiffness * err + damping * (self._target_twist - vel)
-        tau_task = self._jac.T @ force
-        tau_null = self.gains.null_stiffness * (self.home - q) - self.gains.null_damping * qd
-        tau_null = tau_null - self._jac.T @ (self._lam_j_minv @ tau_null)
-        tau = np.clip(tau_task + tau_null, -TORQUE_LIMITS, TORQUE_LIMITS)
-        pb.setJointMotorControlArray(self.body, list(ARM_JOINTS), pb.TORQUE_CONTROL,
+        p, (x, y, z, w) = ls[4], ls[5]
+        tx, ty, tz, tw = self._target_quat
+        # Rotation error from the quaternion q_t q^-1: 2 sign(w) vec, exact to
+        # second order in the angle, which stays small under impedance.
+        ex = tw * -x + tx * w + ty * -z - tz * -y
+        ey = tw * -y - tx * -z + ty * w + tz * -x
+        ez = tw * -z + tx * -y - ty * -x + tz * w
+        ew = tw * w + tx * x + ty * y + tz * z
+        sgn = 2.0 if ew >= 0 else -2.0
+        tp = self._target_pos
+        err = np.array((tp[0] - p[0], tp[1] - p[1], tp[2] - p[2], sgn * ex, sgn * ey, sgn * ez))
+        tau = self._a @ err - self._c @ qd - self._n_k @ q + self._b
+        tau = np.clip(tau, -TORQUE_LIMITS, TORQUE_LIMITS)
+        pb.setJointMotorControlArray(self.body, self._arm, pb.TORQUE_CONTROL,
                                      forces=(tau + self._gravity).tolist(),
                                      physicsClientId=self.cid)
         self.last_torque = tau
@@ -234,7 +283,7 @@ class Panda:
                                            physicsClientId=self.cid)[2], dtype=np.float64)
 
     def finger_wrench(self, link: int, other: int, about: np.ndarray) -> np.ndarray:
-        """(6,) world force and torque about ``about`` (3,) that body ``other`` exerts on a finger."""
+        """(6,) world force and torque about ``about`` (3,) that ``other`` exerts on a finger."""
         cps = pb.getContactPoints(self.body, other, link, -1, physicsClientId=self.cid)
         out = np.zeros(6)
         for c in cps:
@@ -244,4 +293,4 @@ class Panda:
         return out
 
 
-__all__ = ["EE_LINK", "HOME_Q", "ImpedanceGains", "LEFT_FINGER", "Panda", "RIGHT_FINGER"]
+__all__ = ["EE_LINK", "HOME_Q", "LEFT_FINGER", "RIGHT_FINGER", "ImpedanceGains", "Panda"]

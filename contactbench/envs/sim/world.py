@@ -28,18 +28,18 @@ class PhysicsConfig:
     Attributes
     ----------
     physics_hz
-        Physics steps per second (500).
+        Physics steps per second (250).
     substeps
-        Physics steps per control step (10: control at 50 Hz).
+        Physics steps per control step (5: control at 50 Hz).
     solver_iterations
         Bullet's constraint-solver iterations (pybullet default 50).
     gravity
         m/s^2 along -z.
     """
 
-    physics_hz: float = 500.0
-    substeps: int = 10
-    solver_iterations: int = 50
+    physics_hz: float = 250.0
+    substeps: int = 5
+    solver_iterations: int = 30
     gravity: float = 9.81
 
     def __post_init__(self) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from functools import lru_cache
+from functools import cache
 from typing import Any, ClassVar
 
 import numpy as np
@@ -173,7 +173,7 @@ def peg_volume(d: PegHoleDims) -> float:
     return area * d.peg_length_m
 
 
-@lru_cache(maxsize=None)
+@cache
 def peg_samples(geometry: str, n: int) -> np.ndarray:
     """(n, 3) evenly spread surface points of a peg (peg frame), deterministic."""
     mesh = make_peg(*_split_key(geometry))
@@ -195,48 +195,73 @@ def peg_sdf(d: PegHoleDims, points: np.ndarray) -> np.ndarray:
     return cylinder_sdf(p, d.peg_size_m / 2, d.peg_length_m)
 
 
-class InsertScene:
-    """Table, robot, and one peg/socket pair in a :class:`World` (true or nominal)."""
+def peg_inertia(d: PegHoleDims, mass: float) -> tuple[float, float, float]:
+    """Principal inertia (3,) about the peg's centre of mass, kg m^2."""
+    length = d.peg_length_m
+    if d.kind == "rect":
+        w = d.peg_size_m
+        side = mass * (w * w + length * length) / 12
+        return (side, side, mass * 2 * w * w / 12)
+    r = d.peg_size_m / 2
+    side = mass * (3 * r * r + length * length) / 12
+    return (side, side, mass * r * r / 2)
 
-    def __init__(self, world: World, robot: Panda) -> None:
+
+class InsertScene:
+    """Table, robot, and every selected peg/socket pair in a :class:`World`.
+
+    All pairs are built once, in a fixed order, and the inactive ones are
+    parked far away with zero mass (static). Every episode starts from the
+    snapshot taken after construction, so a rollout depends on its seed
+    only, not on the episodes before it (bodies and contact caches are the
+    same each time).
+    """
+
+    def __init__(self, world: World, robot: Panda, geometries: Sequence[str]) -> None:
         self.world, self.robot = world, robot
         self.table = world.add_compound([Shape("box", (1.4, 1.2, 0.05), (0.2, 0.0, -0.025))],
                                         rgba=(0.8, 0.75, 0.65, 1))
         world.set_collision(robot.body, 0, self.table, -1, False)
+        self.pairs: dict[str, tuple[int, int]] = {}
+        for i, g in enumerate(geometries):
+            d = INDUSTREAL[g]
+            socket = world.add_compound(socket_shapes(d), rgba=(0.3, 0.5, 0.8, 1),
+                                        position=self._park(i, 0.0))
+            peg = world.add_compound([peg_shape(d)], mass=DENSITY * peg_volume(d),
+                                     rgba=(0.9, 0.4, 0.2, 1), position=self._park(i, 0.5),
+                                     inertia_shift=(0.0, 0.0, d.peg_length_m / 2))
+            world.set_collision(socket, -1, self.table, -1, False)
+            world.set_dynamics(peg, -1, mass=0.0)
+            self.pairs[g] = (peg, socket)
+        self.order = tuple(geometries)
+        self.clean = world.save()
         self.geometry: str | None = None
         self.peg = self.socket = -1
 
-    def build(self, geometry: str) -> None:
-        if geometry == self.geometry:
-            return
-        import pybullet as pb
-
-        for body in (self.peg, self.socket):
-            if body >= 0:
-                pb.removeBody(body, physicsClientId=self.world.client)
-        d = INDUSTREAL[geometry]
-        self.dims = d
-        self.socket = self.world.add_compound(socket_shapes(d), rgba=(0.3, 0.5, 0.8, 1))
-        self.peg = self.world.add_compound(
-            [peg_shape(d)], mass=DENSITY * peg_volume(d), rgba=(0.9, 0.4, 0.2, 1),
-            inertia_shift=(0.0, 0.0, d.peg_length_m / 2))
-        self.world.set_collision(self.socket, -1, self.table, -1, False)
-        self.geometry = geometry
+    @staticmethod
+    def _park(i: int, z: float) -> tuple[float, float, float]:
+        return (20.0 + 2.0 * i, 20.0, z)
 
     def place(self, ctx: InsertContext, ee_start: np.ndarray) -> None:
-        """Put the socket, robot and peg where ``ctx`` says and close the grip."""
-        self.build(ctx.geometry)
-        w, d = self.world, self.dims
+        """Reset to the clean snapshot, then set up ``ctx`` and close the grip."""
+        w = self.world
+        w.restore(self.clean)
+        for g in self.order:  # dynamics are not part of a snapshot: set them every time
+            w.set_dynamics(self.pairs[g][0], -1, mass=0.0)
+        self.geometry = ctx.geometry
+        self.peg, self.socket = self.pairs[ctx.geometry]
+        d = self.dims = INDUSTREAL[ctx.geometry]
         w.set_pose(self.socket, ctx.socket_pose[:3], ctx.socket_pose[3:])
         w.set_dynamics(self.socket, -1, lateralFriction=ctx.socket_friction)
-        w.set_dynamics(self.peg, -1, lateralFriction=ctx.peg_friction, mass=ctx.peg_mass)
+        w.set_dynamics(self.peg, -1, lateralFriction=ctx.peg_friction, mass=ctx.peg_mass,
+                       localInertiaDiagonal=peg_inertia(d, ctx.peg_mass))
         q = self.robot.ik(ee_start)
         # Fingers start touching the peg so the grip holds from the first step.
         self.robot.reset(q, d.peg_size_m + FINGER_INSET)
         peg = _compose(ee_start, ctx.peg_in_hand)
         w.set_pose(self.peg, peg[:3], peg[3:])
         self.robot.set_target(ee_start)
-        # Squeeze 1 mm past the peg so the position motors hold GRIP_FORCE.
+        # Squeeze 2 mm past the peg so the position motors hold GRIP_FORCE.
         self.robot.command_gripper(d.peg_size_m + FINGER_INSET - 0.002, GRIP_FORCE)
         for _ in range(3):
             self.robot.update_model()
@@ -327,14 +352,15 @@ class InsertEnv(NominalTaskEnv):
 
     # -- hooks ----------------------------------------------------------------------------
     def _load_scene(self) -> None:
-        self.scene = InsertScene(self.world, self.robot)
+        self.scene = InsertScene(self.world, self.robot, self.geometries)
         self._nominal_world: World | None = None
 
     def _nominal_scene(self) -> InsertScene:
         if self._nominal_world is None:
             self._nominal_world = World(self.physics)
             self._nominal_robot = Panda(self._nominal_world, self.robot_base)
-            self._nominal = InsertScene(self._nominal_world, self._nominal_robot)
+            self._nominal = InsertScene(self._nominal_world, self._nominal_robot,
+                                        self.geometries)
         return self._nominal
 
     def _sample_context(self, rng: np.random.Generator) -> InsertContext:
@@ -361,7 +387,8 @@ class InsertEnv(NominalTaskEnv):
             ctx, socket_pose=_compose(ctx.socket_pose, ds),
             socket_friction=max(0.0, ctx.socket_friction
                                 + float(dist.psi_friction[level].sample(rng)[0])),
-            peg_friction=max(0.0, ctx.peg_friction + float(dist.psi_friction[level].sample(rng)[0])),
+            peg_friction=max(0.0, ctx.peg_friction
+                             + float(dist.psi_friction[level].sample(rng)[0])),
             peg_in_hand=_compose(ctx.peg_in_hand, dp))
 
     def _ee_start(self, ctx: InsertContext) -> np.ndarray:
@@ -389,7 +416,8 @@ class InsertEnv(NominalTaskEnv):
         w, robot = scene.world, scene.robot
         scene.place(ctx_hat, self._ee0)
         d = scene.dims
-        pre, peg_target = pre_insertion_pose(ctx_hat.socket_pose, ctx_hat.peg_in_hand, d.hole_height_m,
+        pre, peg_target = pre_insertion_pose(ctx_hat.socket_pose, ctx_hat.peg_in_hand,
+                                             d.hole_height_m,
                                  self.script.pre_insert_height, w.pose(scene.peg),
                                  0 if d.kind == "round" else 4)
         axis = F.pose_matrix(ctx_hat.socket_pose)[:3, 2]
@@ -440,8 +468,8 @@ class InsertEnv(NominalTaskEnv):
                 "penetration_m": pen, "_peg": peg}
 
     def _task_reward(self, ev: dict[str, Any]) -> float:
-        goal_inv = F.inverse(self._goal_t)
-        pts = F.transform_points(goal_inv @ ev["_peg"], self._sdf_points)
+        rel = F.inverse(self._goal_t) @ ev["_peg"]
+        pts = self._sdf_points @ rel[:3, :3].T + rel[:3, 3]
         sdf = np.maximum(peg_sdf(self.dims, pts), 0.0)
         return float(-np.log(sdf.mean() + SDF_EPS))
 
