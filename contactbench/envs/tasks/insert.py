@@ -416,10 +416,9 @@ class InsertEnv(NominalTaskEnv):
         w, robot = scene.world, scene.robot
         scene.place(ctx_hat, self._ee0)
         d = scene.dims
-        pre, peg_target = pre_insertion_pose(ctx_hat.socket_pose, ctx_hat.peg_in_hand,
-                                             d.hole_height_m,
-                                 self.script.pre_insert_height, w.pose(scene.peg),
-                                 0 if d.kind == "round" else 4)
+        pre, peg_target = pre_insertion_pose(
+            ctx_hat.socket_pose, ctx_hat.peg_in_hand, d.hole_height_m,
+            self.script.pre_insert_height, w.pose(scene.peg), 0 if d.kind == "round" else 4)
         axis = F.pose_matrix(ctx_hat.socket_pose)[:3, 2]
         ctrl = ScriptedInsertion(self.script, self._ee0, pre, peg_target, axis,
                                  self.script.pre_insert_height + d.hole_depth_m, self.dt)
