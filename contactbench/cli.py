@@ -136,6 +136,107 @@ def bench_geometry(
         console.print(f"wrote {json_path}")
 
 
+def _env_ids(ids: str | None) -> list[str]:
+    known = registered_env_ids()
+    if ids is None:
+        return known
+    chosen = [i.strip() for i in ids.split(",") if i.strip()]
+    bad = [i for i in chosen if i not in known]
+    if bad:
+        _fail(f"unknown env ids {bad}; registered: {', '.join(known)}")
+    return chosen
+
+
+@bench_app.command("envs")
+def bench_envs(
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")]
+    = None,
+    steps: Annotated[int, typer.Option(min=10, help="Env steps per id.")] = 2000,
+    ids: Annotated[str | None, typer.Option(
+        help="Comma-separated env ids (default: every contactbench id).")] = None,
+    reference: Annotated[bool, typer.Option(
+        help="Also time PandaPush-v3 when panda-gym is installed.")] = True,
+) -> None:
+    """Env steps per second, one core, all features on, beside PandaPush-v3."""
+    from rich.progress import Progress
+
+    from contactbench.envs import benchmark as eb
+    from contactbench.geometry.benchmark import machine_info
+
+    chosen = _env_ids(ids)
+    total = steps * (len(chosen) + int(reference))
+    with Progress(console=console, transient=True) as progress:
+        task = progress.add_task("envs", total=total)
+
+        def step(env_id: str, i: int) -> None:
+            progress.update(task, advance=1, description=env_id)
+
+        result = eb.throughput(chosen, steps=steps, reference=reference, progress=step)
+    ref = result["reference"].get(eb.REFERENCE_ID, {}).get("steps_per_s")
+    table = Table(title=f"Env throughput, one core, {steps} steps each, random actions")
+    for col in ("env", "steps/s", "steps/s incl. resets", "reset s", f"vs {eb.REFERENCE_ID}"):
+        table.add_column(col, justify="left" if col == "env" else "right")
+    rows = list(result["envs"].items()) + list(result["reference"].items())
+    for env_id, r in rows:
+        ratio = f"{r['steps_per_s'] / ref:.2f}x" if ref else ""
+        table.add_row(env_id, f"{r['steps_per_s']:.0f}", f"{r['steps_per_s_with_resets']:.0f}",
+                      f"{r['reset_s']:.3f}", ratio)
+    console.print(table)
+    if "reference_missing" in result:
+        console.print(f"[yellow]{result['reference_missing']}[/yellow]")
+    if json_path is not None:
+        result["machine"] = machine_info()
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(result, indent=2))
+        console.print(f"wrote {json_path}")
+
+
+@bench_app.command("nominal")
+def bench_nominal(
+    env_id: Annotated[str, typer.Option("--env", help="Env id.")] = "contactbench/Insert-v0",
+    seeds: Annotated[int, typer.Option(min=1, help="Episodes per perturbation level.")] = 100,
+    perturbations: Annotated[str, typer.Option(
+        help="Comma-separated levels from none, narrow, wide.")] = "none,narrow,wide",
+    split: Annotated[str, typer.Option(help="train or test contexts.")] = "train",
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the rows here.")]
+    = None,
+) -> None:
+    """Open-loop execution of the nominal trajectory: success per perturbation level."""
+    from rich.progress import Progress
+
+    from contactbench.envs import benchmark as eb
+    from contactbench.envs.context import PERTURBATIONS, SPLITS
+
+    _env_ids(env_id)
+    levels = [p.strip() for p in perturbations.split(",") if p.strip()]
+    bad = [p for p in levels if p not in PERTURBATIONS]
+    if bad or split not in SPLITS:
+        _fail(f"perturbations must come from {PERTURBATIONS} and split from {SPLITS}; got "
+              f"{perturbations!r}, {split!r}")
+    rows = []
+    with Progress(console=console, transient=True) as progress:
+        task = progress.add_task(env_id, total=seeds * len(levels))
+        for level in levels:
+            progress.update(task, description=f"{env_id} {level}")
+            rows.append(eb.open_loop(env_id, range(seeds), level, split,
+                                     progress=lambda: progress.update(task, advance=1)))
+    table = Table(title=f"Open-loop nominal, {env_id}, {split} contexts, seeds 0-{seeds - 1}")
+    for col in ("perturbation", "success", "rate", "invalid (guard)"):
+        table.add_column(col, justify="left" if col == "perturbation" else "right")
+    for r in rows:
+        table.add_row(r.perturbation, f"{r.successes}/{r.seeds - r.invalid}",
+                      f"{100 * r.success_rate:.0f}%", str(r.invalid))
+    console.print(table)
+    if json_path is not None:
+        from contactbench.geometry.benchmark import machine_info
+
+        data = {"rows": [{**r.__dict__, "success_rate": r.success_rate} for r in rows],
+                "machine": machine_info()}
+        json_path.parent.mkdir(parents=True, exist_ok=True)
+        json_path.write_text(json.dumps(data, indent=2))
+        console.print(f"wrote {json_path}")
+
+
 # -- reproduce: thesis tables ----------------------------------------------------------------
 
 reproduce_app = typer.Typer(help="Re-run the thesis' tables beside the thesis' numbers.",

@@ -2,7 +2,7 @@
 
 A task subclasses :class:`NominalTaskEnv` and fills in its hooks, as
 ManiSkill3 tasks do: ``_load_scene``, ``_sample_context``, ``_perturb``,
-``_initialize_episode``, ``_plan_nominal``, ``_evaluate`` and
+``_initialize_episode``, ``plan_nominal``, ``_evaluate`` and
 ``_task_reward``. The base class owns everything the tasks share: the
 action integration, the impedance controller loop, the Table 7.1 features,
 the reward sum of section 7.4.3, state snapshots and rendering.
@@ -210,7 +210,7 @@ class NominalTaskEnv(gym.Env):
         """Place bodies for ``context``; set ``goal_pose`` and ``initial_command`` (7,)."""
         raise NotImplementedError
 
-    def _plan_nominal(self, context_hat: Any, rng: np.random.Generator) -> NominalTrajectory:
+    def plan_nominal(self, context_hat: Any, rng: np.random.Generator) -> NominalTrajectory:
         raise NotImplementedError
 
     def _evaluate(self) -> dict[str, Any]:
@@ -249,7 +249,7 @@ class NominalTaskEnv(gym.Env):
         self._episode += 1
         self._initialize_episode(self.context)
         if self.nominal_source == "online":
-            self.nominal = self._plan_nominal(self.context_hat, rng)
+            self.nominal = self.plan_nominal(self.context_hat, rng)
         else:
             self.nominal = self.nominal_source(self, self.context_hat, rng)
             if not isinstance(self.nominal, NominalTrajectory):

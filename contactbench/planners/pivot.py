@@ -63,6 +63,7 @@ from contactbench.geometry.transforms import quat_to_matrix, xz_to_se3
 from contactbench.planners import sip
 from contactbench.planners.result import PlanResult
 from contactbench.planners.stocs import (
+    ComplementaritySchedule,
     ManipulatorContact,
     StocsConfig,
     StocsProblem,
@@ -151,8 +152,8 @@ def environment_sdf(block_height: float, resolution: float = 0.002,
 
     The scene is an extrusion along y of an L-shaped profile: the table slab
     (z in [-0.05, 0]) and the block (x in [-0.1, 0], z up to
-    ``block_height``). The grid covers x, z in [-0.04, reach] and |y| <= 1 cm
-    (planar STOCS only queries y = 0) with corners on x = 0 and z = 0, so the
+    ``block_height``). The grid covers x, z in [-0.04, reach] and |y| <= 2
+    corners (planar STOCS only queries y = 0) with corners on x = 0 and z = 0, so the
     two faces are sampled exactly. It depends only on these three numbers,
     hence the in-process cache: every env reset reuses it.
 
@@ -168,7 +169,7 @@ def environment_sdf(block_height: float, resolution: float = 0.002,
     scene = make_extrusion(profile, length=0.2)
     lo = -math.ceil(0.04 / res) * res
     hi = math.ceil(reach / res) * res
-    band = math.ceil(0.01 / res) * res
+    band = 2 * res  # planar STOCS queries y = 0 only
     bounds = np.array([[lo, -band, lo], [hi, band, hi]])
     # No disk cache: a build takes ~0.2 s, and env resets should not write files.
     return build_sdf(scene, res, bounds=bounds, cache=False)
@@ -283,7 +284,7 @@ class PivotProblem:
     knots: int = 11
     dt: float = 0.1
     cloud_resolution: float | None = None
-    sdf_resolution: float = 0.002
+    sdf_resolution: float = 0.001
     contact_offset: float = 0.8
     start_tol: float = 1e-3
     goal_tol: float = 1e-3
@@ -487,8 +488,11 @@ def stocs_problem(problem: PivotProblem) -> StocsProblem:
 
 
 def default_config(problem: PivotProblem) -> StocsConfig:
-    """STOCS settings for a pivot: the thesis' TAMVO + SD + TS, the problem's time limit."""
-    return StocsConfig(exchange=sip.ExchangeConfig(time_limit=float(problem.time_limit)))
+    """STOCS settings for a pivot (deviations from the thesis' defaults measured, see below)."""
+    return StocsConfig(
+        oracle=sip.OracleConfig(kind="mvo"),
+        complementarity=ComplementaritySchedule(tau_0=1e-4, rho=0.1, tau_min=1e-6),
+        exchange=sip.ExchangeConfig(time_limit=float(problem.time_limit)))
 
 
 def plan_pivot(problem: PivotProblem, cfg: StocsConfig | None = None,

@@ -410,7 +410,7 @@ class InsertEnv(NominalTaskEnv):
     def _manipuland_pose(self) -> np.ndarray:
         return self.world.pose(self.scene.peg)
 
-    def _plan_nominal(self, ctx_hat: InsertContext, rng: np.random.Generator
+    def plan_nominal(self, ctx_hat: InsertContext, rng: np.random.Generator
                       ) -> NominalTrajectory:
         scene = self._nominal_scene()
         w, robot = scene.world, scene.robot
