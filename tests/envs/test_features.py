@@ -61,7 +61,7 @@ def test_window_and_padding():
 
 def test_integrate_and_twist_between_are_inverse():
     a, b = _poses(2, seed=3)
-    b[:3] = a[:3] + [0.01, -0.02, 0.005]
+    b[:3] = a[:3] + np.array([0.01, -0.02, 0.005])
     b[3:] = (Rotation.from_rotvec([0.02, -0.01, 0.03]) * Rotation.from_quat(a[3:])).as_quat()
     tw = twist_between(a, b, 0.02)
     c = integrate(a, tw, 0.02)
