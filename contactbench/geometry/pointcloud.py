@@ -119,3 +119,54 @@ def farthest_point_sampling(points: np.ndarray, k: int, *, start: int = 0) -> np
     if not (0 <= start < len(p)):
         raise ValueError(f"start must be an index in [0, {len(p)}); got {start}")
     return _kernels.farthest_point_sampling(p, int(k), int(start))
+
+
+def planar_contour(mesh: trimesh.Trimesh, resolution: float, *,
+                   oversample: int = 8) -> PointCloud:
+    """Contour of a solid's section by the plane y = 0, as an evenly spaced 2-D cloud.
+
+    Parameters
+    ----------
+    mesh
+        Watertight solid crossing y = 0 (e.g. an extrusion along y).
+    resolution
+        Spacing, m: the section's segments are sampled densely and thinned
+        to one point per ``resolution`` square cell of the x-z plane.
+    oversample
+        Dense samples per ``resolution`` of segment length.
+
+    Returns
+    -------
+    PointCloud
+        points (N, 3) with y = 0; normals (N, 3) the outward normals of the
+        cut faces projected onto the x-z plane.
+    """
+    if not (np.isfinite(resolution) and resolution > 0):
+        raise ValueError(f"resolution must be a positive number of metres; got {resolution!r}")
+    lines, faces = trimesh.intersections.mesh_plane(
+        mesh, plane_normal=[0.0, 1.0, 0.0], plane_origin=[0.0, 0.0, 0.0], return_faces=True)
+    if len(lines) == 0:
+        raise ValueError("the mesh does not cross the plane y = 0; place the 2-D object's "
+                         "section at y = 0")
+    normals = np.asarray(mesh.face_normals[faces], dtype=float).copy()
+    normals[:, 1] = 0.0
+    length = np.linalg.norm(normals, axis=1)
+    keep = length > 1e-6  # faces lying in the plane carry no in-plane normal
+    lines, normals = lines[keep], normals[keep] / length[keep, None]
+    a, b = lines[:, 0], lines[:, 1]
+    seg_len = np.linalg.norm(b - a, axis=1)
+    k = np.maximum(np.ceil(seg_len * oversample / resolution).astype(np.int64), 1)
+    seg = np.repeat(np.arange(len(a)), k)
+    within = np.arange(len(seg)) - np.repeat(np.cumsum(k) - k, k)
+    frac = (within + 0.5) / k[seg]
+    pts = a[seg] + frac[:, None] * (b - a)[seg]
+    pts[:, 1] = 0.0
+    xz = pts[:, [0, 2]]
+    lo = xz.min(axis=0)
+    cell = np.floor((xz - lo) / resolution).astype(np.int64)
+    err = np.linalg.norm(xz - (lo + (cell + 0.5) * resolution), axis=1)
+    flat = cell[:, 0] * (cell[:, 1].max() + 1) + cell[:, 1]
+    order = np.lexsort((err, flat))
+    first = order[np.r_[True, flat[order][1:] != flat[order][:-1]]]
+    first.sort()
+    return PointCloud(pts[first], normals[seg[first]])
