@@ -1,11 +1,13 @@
 """A headless pybullet world: one physics client, primitive-built bodies, contacts, state.
 
-Rates (:class:`PhysicsConfig`): physics at 500 Hz, 10 substeps per 50 Hz
+Rates (:class:`PhysicsConfig`): physics at 250 Hz, 5 substeps per 50 Hz
 control step. REFERENCE.md measured a 15.957 mm box peg entering a
-16.2182 mm socket (0.13 mm per side) at 240, 500 and 1000 Hz; 500 Hz keeps
-the explicit task-space damping of the wrist joints stable (omega dt < 1 for
-the gains of :class:`~contactbench.envs.sim.panda.ImpedanceGains`) and
-leaves the step budget for the 660 steps/s floor of the throughput benchmark.
+16.2182 mm socket (0.13 mm per side) at 240, 500 and 1000 Hz; at 250 Hz all
+six IndustReal pairs insert here, the explicit task-space damping stays
+stable (omega dt < 0.1 for the gains of
+:class:`~contactbench.envs.sim.panda.ImpedanceGains`), and half the physics
+steps of 500 Hz leave the budget for the 660 steps/s floor of the
+throughput benchmark.
 Bodies are built from boxes and cylinders, not meshes: Bullet keeps primitive
 shapes exact (their margin is inside the shape), so sub-millimetre clearances
 are what the dimensions say.
@@ -32,7 +34,15 @@ class PhysicsConfig:
     substeps
         Physics steps per control step (5: control at 50 Hz).
     solver_iterations
-        Bullet's constraint-solver iterations (pybullet default 50).
+        Bullet's constraint-solver iterations (pybullet default 50). 20 let
+        the 8 mm pegs sink 1.3-1.7 mm into the floor at 250 Hz; 30 kept them
+        under 0.7 mm, and costs 40% less per step than 50 (measured).
+    contact_erp
+        Fraction of a contact's penetration removed per step. pybullet's 0.2
+        let a peg pressed by the impedance (up to 30 N when jammed) sink
+        1.1-1.5 mm into a socket rim or floor and squeeze past 0.5 mm
+        misalignments that jam a rigid peg; 0.8 keeps penetration under
+        0.5 mm over 30 Insert episodes, so jams stay jams (measured).
     gravity
         m/s^2 along -z.
     """
@@ -40,6 +50,7 @@ class PhysicsConfig:
     physics_hz: float = 250.0
     substeps: int = 5
     solver_iterations: int = 30
+    contact_erp: float = 0.8
     gravity: float = 9.81
 
     def __post_init__(self) -> None:
@@ -124,6 +135,7 @@ class World:
         pb.setPhysicsEngineParameter(
             fixedTimeStep=self.physics.physics_dt,
             numSolverIterations=self.physics.solver_iterations,
+            contactERP=self.physics.contact_erp,
             # Deterministic: no random solver order, no multi-threading.
             deterministicOverlappingPairs=1,
             physicsClientId=self.client)

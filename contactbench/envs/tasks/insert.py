@@ -332,7 +332,7 @@ class InsertEnv(NominalTaskEnv):
     **Success.** The peg tip is within 1 mm of the hole floor and inside
     the hole (``info["success"]``), judged at the end of the episode.
 
-    **Version History.** v0: first release (pybullet, 500 Hz physics, 50 Hz
+    **Version History.** v0: first release (pybullet, 250 Hz physics, 50 Hz
     control).
     """
 
