@@ -38,7 +38,10 @@ class NominalTrajectory:
     contact_mask : (K, C) float32
         1 where ``contact_points`` holds a point.
     wrenches : (K, 3, 6) float64
-        Right finger, left finger, wrist: force (3) then torque (3), N and N m.
+        Right finger, left finger, wrist: force (3) then torque (3), N and
+        N m, in the nominal end-effector frame, torques about its origin;
+        the wrist row is the external load on the hand (the two fingers'
+        sum), not counting the hand's own weight.
     goal : (7,) float64
         Manipuland goal pose T_g, world.
     """

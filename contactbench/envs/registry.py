@@ -45,6 +45,10 @@ ENVS: tuple[EnvEntry, ...] = (
         "contactbench/Insert-v0", "contactbench.envs.tasks.insert:InsertEnv", 300,
         "Insert a grasped IndustReal peg (round/square, 8-16 mm) into its socket; scripted "
         "nominal (thesis 7.4.1)"),
+    EnvEntry(
+        "contactbench/Pivot-v0", "contactbench.envs.tasks.pivot:PivotEnv", 200,
+        "Pivot a lying peg, box or bottle upright against a block; 2-D STOCS nominal "
+        "(thesis 7.4.1)"),
 )
 REGISTRY: Mapping[str, EnvEntry] = MappingProxyType({e.id: e for e in ENVS})
 

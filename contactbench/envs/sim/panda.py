@@ -15,6 +15,7 @@ physics step.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import re
 from dataclasses import dataclass
@@ -45,6 +46,11 @@ TORQUE_LIMITS = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 PAD_SIZE = (0.018, 0.008, 0.020)
 PAD_CENTRE_Z = 0.045
 PAD_INSET = 0.0011
+FINGER_Z, EE_Z = 0.0584, 0.105  # finger joints and grasp frame along the hand's z (URDF)
+PAD_TIP = FINGER_Z + PAD_CENTRE_Z + PAD_SIZE[2] / 2 - EE_Z
+"""Pad tips beyond the grasp frame along its z, m (8.4 mm)."""
+PAD_OUTER = PAD_SIZE[1] - PAD_INSET
+"""Outer pad faces at +-this along the grasp frame's y with the gripper closed, m (6.9 mm)."""
 
 
 def _pad_collision(sign: int) -> str:
@@ -101,6 +107,20 @@ class ImpedanceGains:
                              f"got {self.stiffness!r}, {self.damping_ratio!r}")
 
 
+def wrench_in_frame(forces: np.ndarray, points: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """Total wrench (6,) of point forces, in ``frame`` (7,) and about its origin.
+
+    Parameters
+    ----------
+    forces, points : (M, 3) world forces and where they act
+    frame : (7,) pose
+    """
+    r = quat_to_matrix(frame[3:])
+    f = forces.sum(axis=0) if len(forces) else np.zeros(3)
+    tau = np.cross(points - frame[:3], forces).sum(axis=0) if len(forces) else np.zeros(3)
+    return np.r_[r.T @ f, r.T @ tau]
+
+
 def quat_to_matrix(q) -> np.ndarray:
     return np.asarray(pb.getMatrixFromQuaternion(list(q)), dtype=np.float64).reshape(3, 3)
 
@@ -126,6 +146,7 @@ class Panda:
                                     flags=pb.URDF_USE_INERTIA_FROM_FILE)
         self.stiffness = np.asarray(self.gains.stiffness, dtype=np.float64)
         self.home = np.asarray(HOME_Q, dtype=np.float64)
+        self.posture = self.home.copy()
         pb.enableJointForceTorqueSensor(self.body, HAND_JOINT, 1, physicsClientId=self.cid)
         for link in (LEFT_FINGER, RIGHT_FINGER):
             world.set_dynamics(self.body, link, lateralFriction=1.0, spinningFriction=0.001)
@@ -146,7 +167,12 @@ class Panda:
 
     # -- state ---------------------------------------------------------------------------
     def reset(self, q: np.ndarray, finger_width: float) -> None:
-        """Joint positions (7,), gripper opening (m, both fingers), zero velocity."""
+        """Joint positions (7,), gripper opening (m, both fingers), zero velocity.
+
+        ``q`` also becomes the null-space posture: pulling towards the home
+        posture from a far-off start (a fingertip at table height) leaked
+        through the projector into a 1 cm task-space error (measured).
+        """
         for j, v in zip(ARM_JOINTS, q, strict=True):
             pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.cid)
         for j in FINGER_JOINTS:
@@ -156,6 +182,7 @@ class Panda:
                                      forces=[0.0] * 7, physicsClientId=self.cid)
         self.finger_target = finger_width / 2
         self.last_torque = np.zeros(7)
+        self.posture = np.asarray(q, dtype=np.float64).copy()
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions (9,) and velocities (9,): 7 arm joints, then the two fingers."""
@@ -181,23 +208,49 @@ class Panda:
                              physicsClientId=self.cid)
         return np.array((*ls[4], *ls[5]), dtype=np.float64)
 
-    def ik(self, pose: np.ndarray, rest: np.ndarray | None = None) -> np.ndarray:
+    def ik(self, pose: np.ndarray, rest: np.ndarray | None = None, *,
+           iterations: int = 200, tol: float = 1e-6) -> np.ndarray:
         """Arm joint positions (7,) placing the grasp frame at ``pose`` (7,).
 
-        pybullet's IK starts from the current joint state, so this moves the
-        arm to ``rest`` (default home) first: use it to set up, not mid-episode.
+        Damped least squares on pybullet's exact Jacobian, from ``rest``
+        (default home) with a null-space pull back towards it, until the
+        grasp frame is within ``tol`` (m and rad). pybullet's own IK stopped
+        1 mm to 3 cm away for poses near the table (measured). The arm is left
+        at the answer: use it to set up, not mid-episode.
         """
-        rest = self.home if rest is None else rest
-        for j, v in zip(ARM_JOINTS, rest, strict=True):
-            pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.cid)
-        q = pb.calculateInverseKinematics(
-            self.body, EE_LINK, list(pose[:3]), list(pose[3:]),
-            # pybullet wants one entry per movable joint (9) or ignores the limits.
-            lowerLimits=[*Q_LOWER, 0.0, 0.0], upperLimits=[*Q_UPPER, 0.04, 0.04],
-            jointRanges=[*(np.subtract(Q_UPPER, Q_LOWER)), 0.04, 0.04],
-            restPoses=[*rest, 0.02, 0.02],
-            maxNumIterations=200, residualThreshold=1e-9, physicsClientId=self.cid)
-        return np.asarray(q[:7], dtype=np.float64)
+        rest = self.home if rest is None else np.asarray(rest, dtype=np.float64)
+        target = np.asarray(pose, dtype=np.float64)
+        t_rot = quat_to_matrix(target[3:])
+        q = rest.copy()
+        zero = [0.0] * 9
+        lo, hi = np.asarray(Q_LOWER), np.asarray(Q_UPPER)
+        for _ in range(iterations):
+            for j, v in zip(ARM_JOINTS, q, strict=True):
+                pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.cid)
+            ee = self.ee_pose()
+            rot = quat_to_matrix(ee[3:])
+            d = t_rot @ rot.T
+            w = d[[2, 0, 1], [1, 2, 0]] - d[[1, 2, 0], [2, 0, 1]]
+            err = np.r_[target[:3] - ee[:3], 0.5 * w]
+            if np.linalg.norm(err) < tol:
+                break
+            ql = [*q.tolist(), *self.finger_positions()]
+            lin, ang = pb.calculateJacobian(self.body, EE_LINK, [0.0, 0.0, 0.0], ql, zero, zero,
+                                            physicsClientId=self.cid)
+            jac = np.vstack((np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]))
+            pinv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-6 * np.eye(6))
+            dq = pinv @ err + (np.eye(7) - pinv @ jac) @ (0.1 * (rest - q))
+            q = np.clip(q + dq, lo, hi)
+        return q
+
+    def finger_positions(self) -> list[float]:
+        return [pb.getJointState(self.body, j, physicsClientId=self.cid)[0]
+                for j in FINGER_JOINTS]
+
+    def _pose_error(self, target: np.ndarray) -> float:
+        ee = self.ee_pose()
+        dq = abs(float(np.dot(ee[3:], target[3:])))
+        return max(float(np.linalg.norm(ee[:3] - target[:3])), 2 * math.acos(min(1.0, dq)))
 
     # -- control -------------------------------------------------------------------------
     def set_target(self, pose: np.ndarray, twist: np.ndarray | None = None) -> None:
@@ -238,7 +291,7 @@ class Panda:
         self._a = jac.T * self.stiffness
         self._c = jt_d @ jac + g.null_damping * null_t
         self._n_k = g.null_stiffness * null_t
-        self._b = jt_d @ self._target_twist + self._n_k @ self.home
+        self._b = jt_d @ self._target_twist + self._n_k @ self.posture
         self._gravity = gravity
 
     def apply_torques(self) -> np.ndarray:
@@ -282,15 +335,17 @@ class Panda:
         return np.asarray(pb.getJointState(self.body, HAND_JOINT,
                                            physicsClientId=self.cid)[2], dtype=np.float64)
 
-    def finger_wrench(self, link: int, other: int, about: np.ndarray) -> np.ndarray:
-        """(6,) world force and torque about ``about`` (3,) that ``other`` exerts on a finger."""
+    def finger_wrench(self, link: int, other: int, ee: np.ndarray) -> np.ndarray:
+        """(6,) force and torque that body ``other`` exerts on a finger.
+
+        Expressed in the grasp frame ``ee`` (7,), torque about its origin.
+        """
         cps = pb.getContactPoints(self.body, other, link, -1, physicsClientId=self.cid)
-        out = np.zeros(6)
-        for c in cps:
-            f = c[9] * np.asarray(c[7]) + c[10] * np.asarray(c[11]) + c[12] * np.asarray(c[13])
-            out[:3] += f
-            out[3:] += np.cross(np.asarray(c[5]) - about, f)
-        return out
+        forces = [c[9] * np.asarray(c[7]) + c[10] * np.asarray(c[11]) + c[12] * np.asarray(c[13])
+                  for c in cps]
+        # pybullet's normal points from B (the other body) to A (the finger).
+        return wrench_in_frame(np.asarray(forces).reshape(-1, 3),
+                               np.asarray([c[5] for c in cps]).reshape(-1, 3), ee)
 
 
 __all__ = ["EE_LINK", "HOME_Q", "LEFT_FINGER", "RIGHT_FINGER", "ImpedanceGains", "Panda"]

@@ -175,12 +175,30 @@ class World:
             types, radii=radii, halfExtents=half, lengths=lengths, visualFramePositions=pos,
             visualFrameOrientations=quat, rgbaColors=[list(rgba)] * len(shapes),
             physicsClientId=self.client) if len(shapes) <= 16 else -1
+        return self._create(mass, col, vis, position, quaternion, inertia_shift)
+
+    def _create(self, mass, col, vis, position, quaternion, inertia_shift) -> int:
         shift = list(inertia_shift) if inertia_shift is not None else [0, 0, 0]
         body = pb.createMultiBody(mass, col, vis, list(position), list(quaternion),
                                   baseInertialFramePosition=shift, physicsClientId=self.client)
         if inertia_shift is not None:
             self._com[body] = np.asarray(shift, dtype=np.float64)
         return body
+
+    def add_convex(self, vertices: np.ndarray, faces: np.ndarray, *, mass: float,
+                   rgba: Sequence[float] = (0.7, 0.7, 0.7, 1.0),
+                   inertia_shift: Sequence[float] | None = None) -> int:
+        """A rigid body whose collision shape is the convex hull of ``vertices`` (N, 3).
+
+        Bullet simulates moving meshes by their convex hull; ``faces`` (F, 3)
+        only shape the visual.
+        """
+        v = np.asarray(vertices, dtype=np.float64).tolist()
+        col = pb.createCollisionShape(pb.GEOM_MESH, vertices=v, physicsClientId=self.client)
+        vis = pb.createVisualShape(pb.GEOM_MESH, vertices=v,
+                                   indices=np.asarray(faces, dtype=np.int64).reshape(-1).tolist(),
+                                   rgbaColor=list(rgba), physicsClientId=self.client)
+        return self._create(mass, col, vis, (0, 0, 0), (0, 0, 0, 1), inertia_shift)
 
     def set_pose(self, body: int, position: Sequence[float],
                  quaternion: Sequence[float]) -> None:

@@ -278,13 +278,16 @@ class InsertScene:
             pts.extend((c.points_a, c.points_b))
         return np.concatenate(pts, axis=0) if pts else np.zeros((0, 3))
 
-    def wrenches(self) -> np.ndarray:
-        """(3, 6): right finger, left finger (world, about each finger), wrist (joint frame)."""
-        r = self.robot
+    def wrenches(self, ee: np.ndarray) -> np.ndarray:
+        """(3, 6): right finger, left finger, wrist, in the grasp frame ``ee``.
+
+        The wrist row is the load the peg puts on the hand (the fingers' sum),
+        i.e. a wrist sensor's reading less the hand's own weight.
+        """
         out = np.zeros((3, 6))
         for i, link in enumerate((RIGHT_FINGER, LEFT_FINGER)):
-            out[i] = r.finger_wrench(link, self.peg, r.link_pose(link)[:3])
-        out[2] = r.wrist_wrench()
+            out[i] = self.robot.finger_wrench(link, self.peg, ee)
+        out[2] = out[0] + out[1]
         return out
 
 
@@ -434,7 +437,7 @@ class InsertEnv(NominalTaskEnv):
             rec["ee"].append(ee)
             rec["obj"].append(w.pose(scene.peg))
             rec["cp"].append(scene.contact_cloud())
-            rec["wr"].append(scene.wrenches())
+            rec["wr"].append(scene.wrenches(ee))
             rec["cmd"].append(cmd)
             rec["tw"].append(twist)
             robot.set_target(cmd, twist)
