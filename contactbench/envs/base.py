@@ -21,7 +21,7 @@ from gymnasium import spaces
 from contactbench.envs import features as F
 from contactbench.envs.context import PERTURBATIONS, SPLITS, check_choice
 from contactbench.envs.nominal import NominalTrajectory
-from contactbench.envs.sim.panda import Panda
+from contactbench.envs.sim.panda import ImpedanceGains, Panda
 from contactbench.envs.sim.world import PhysicsConfig, World
 
 # Feature groups of Table 7.1 and the presets of Table 7.3. "Nominal command"
@@ -184,7 +184,7 @@ class NominalTaskEnv(gym.Env):
         self.physics = physics or PhysicsConfig()
         self.dt = self.physics.control_dt
         self.world = World(self.physics)
-        self.robot = Panda(self.world, self.robot_base)
+        self.robot = Panda(self.world, self.robot_base, self.gains)
         self._load_scene()
         self._scale = np.asarray(self.action_scale, dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
@@ -195,6 +195,7 @@ class NominalTaskEnv(gym.Env):
 
     # -- hooks ----------------------------------------------------------------------------
     robot_base: ClassVar[tuple[float, float, float]] = (-0.55, 0.0, 0.0)
+    gains: ClassVar[ImpedanceGains] = ImpedanceGains()
 
     def _load_scene(self) -> None:
         """Create the bodies that live for the whole env (table, ...)."""

@@ -31,6 +31,9 @@ class EnvEntry:
         One line for ``contactbench envs`` and the README table.
     kwargs
         Defaults passed to the class.
+    smoke_kwargs
+        Extra kwargs for a quick instance in the shared test harness (e.g.
+        one object of several), so every id gets the same checks in CI time.
     """
 
     id: str
@@ -38,17 +41,18 @@ class EnvEntry:
     max_episode_steps: int
     summary: str
     kwargs: Mapping[str, object] = field(default_factory=dict)
+    smoke_kwargs: Mapping[str, object] = field(default_factory=dict)
 
 
 ENVS: tuple[EnvEntry, ...] = (
     EnvEntry(
         "contactbench/Insert-v0", "contactbench.envs.tasks.insert:InsertEnv", 300,
         "Insert a grasped IndustReal peg (round/square, 8-16 mm) into its socket; scripted "
-        "nominal (thesis 7.4.1)"),
+        "nominal (thesis 7.4.1)", smoke_kwargs={"geometries": ("rect_12", "round_8")}),
     EnvEntry(
         "contactbench/Pivot-v0", "contactbench.envs.tasks.pivot:PivotEnv", 200,
         "Pivot a lying peg, box or bottle upright against a block; 2-D STOCS nominal "
-        "(thesis 7.4.1)"),
+        "(thesis 7.4.1)", smoke_kwargs={"objects": ("peg",)}),
 )
 REGISTRY: Mapping[str, EnvEntry] = MappingProxyType({e.id: e for e in ENVS})
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import contactbench  # noqa: F401  (registers the ids)
-from contactbench.envs.registry import ENVS
+from contactbench.envs.registry import ENVS, REGISTRY
 
 IDS = sorted(k for k in gym.registry if k.startswith("contactbench/"))
 
@@ -22,8 +22,8 @@ def test_registry_table_is_the_gymnasium_registry():
         assert name and version.isdigit()
 
 
-def _make(env_id: str):
-    return gym.make(env_id, disable_env_checker=True)
+def _make(env_id: str, **kwargs):
+    return gym.make(env_id, disable_env_checker=True, **REGISTRY[env_id].smoke_kwargs, **kwargs)
 
 
 def _equal_obs(a: dict, b: dict) -> bool:
@@ -107,7 +107,7 @@ def test_state_round_trip(env_id):
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_rgb_render(env_id):
-    env = gym.make(env_id, render_mode="rgb_array", disable_env_checker=True)
+    env = _make(env_id, render_mode="rgb_array")
     env.reset(seed=0)
     img = env.render()
     assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3

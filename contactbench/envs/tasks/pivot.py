@@ -17,6 +17,7 @@ from contactbench.envs.context import Normal, Uniform, sample_outside
 from contactbench.envs.nominal import NominalTrajectory
 from contactbench.envs.sim.panda import (
     LEFT_FINGER,
+    ImpedanceGains,
     PAD_SIZE,
     PAD_TIP,
     RIGHT_FINGER,
@@ -41,9 +42,17 @@ BLOCK_SIZE = (0.10, 0.30)  # x (depth behind the face), y (along the face), m
 BLOCK_HEIGHT = 0.08  # PivotProblem's default: taller than every object lying
 BLOCK_CENTRE = np.array([0.0, 0.0])  # world x, y of the block face before Table 7.4's offset
 TABLE_FRICTION = 1.0
-# pybullet multiplies the two bodies' coefficients: finger pads at 2.0 against
-# an object at 0.5 give the planner's mu_mnp of 1.0.
-FINGER_FRICTION = 2.0
+# pybullet multiplies the two bodies' coefficients: pads at 4.0 against an
+# object at 0.5 give 2.0, twice the planner's mu_mnp (a rubber fingertip).
+# At exactly 1.0 the tip slid down the far face once the sim needed more
+# tangential force than planned (2 of 3 box and bottle episodes, measured).
+FINGER_FRICTION = 4.0
+# Where c_mnp sits on the far face (PivotProblem.contact_offset). The bottle's
+# far end is its cap: at 0.8 of its half-depth the point lies on the sloped
+# shoulder and the fingertip slid off it in 3 of 3 episodes; at 0.4 it is on
+# the cap's flat top and 7 of 7 stood up (measured, perturbation none).
+CONTACT_OFFSET = {"peg": 0.8, "box": 0.8, "bottle": 0.4}
+PLAN_MU_MNP = 1.0  # the thesis' finger friction; the pads have margin (FINGER_FRICTION)
 TIME_SCALE = 2.0  # the 1 s STOCS plan is executed over 2 s
 APPROACH_S, HOLD_S, RETREAT_S, SETTLE_S = 0.5, 0.3, 0.4, 0.4
 PRE_CONTACT = 0.010  # the pad starts this far behind the contact, m
@@ -187,7 +196,7 @@ def object_samples(name: str, n: int) -> np.ndarray:
 @cache
 def start_geometry(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The plan's start and goal poses (7,) and first c_mnp (3,), block frame (mass-free)."""
-    sp = stocs_problem(PivotProblem(object=name))
+    sp = stocs_problem(PivotProblem(object=name, contact_offset=CONTACT_OFFSET[name]))
     start = sp.se3(sp.start)
     contact = F.transform_points(F.pose_matrix(start), sp.contact.points[:1])[0]
     return start, sp.se3(sp.goal), contact
@@ -296,6 +305,10 @@ class PivotEnv(NominalTaskEnv):
 
     reward_weights: ClassVar[RewardWeights] = RewardWeights(control=0.0, track=100.0,
                                                             d_track=0.02)
+    # 3000 N/m: at Insert's 1000 N/m the fingertip lagged 8 mm below the plan
+    # under the box's 10 N and lost it (measured); the rotations keep 50.
+    gains: ClassVar[ImpedanceGains] = ImpedanceGains(
+        stiffness=(3000.0, 3000.0, 3000.0, 50.0, 50.0, 50.0))
 
     def __init__(self, *, objects: Sequence[str] | str = OBJECTS, **kwargs: Any) -> None:
         objs = (objects,) if isinstance(objects, str) else tuple(objects)
@@ -358,7 +371,8 @@ class PivotEnv(NominalTaskEnv):
     def plan_nominal(self, ctx_hat: PivotContext, rng: np.random.Generator
                      ) -> NominalTrajectory:
         res = plan_pivot(PivotProblem(object=ctx_hat.object, mass=ctx_hat.object_mass,
-                                      mu_env=ctx_hat.mu_env))
+                                      mu_env=ctx_hat.mu_env, mu_mnp=PLAN_MU_MNP,
+                                      contact_offset=CONTACT_OFFSET[ctx_hat.object]))
         self.plan_result = res
         if res.trajectory is None:
             return hold_nominal(self.initial_command, ctx_hat, self.dt,
