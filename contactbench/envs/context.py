@@ -68,6 +68,18 @@ def sample_outside(test: Distribution, train: Distribution, rng: np.random.Gener
                        f"{max_tries} tries; the test distribution lies inside the training one")
 
 
+def uniform(*intervals: tuple[float, float]) -> Uniform:
+    """U over a box given as one (low, high) pair per component."""
+    return Uniform(tuple(lo for lo, _ in intervals), tuple(hi for _, hi in intervals))
+
+
+def draw(dists: dict[str, Distribution], split: str, rng: np.random.Generator) -> np.ndarray:
+    """A Table 7.4 draw: ``dists["train"]``, or ``dists["test"]`` outside the training support."""
+    if split == "train":
+        return dists["train"].sample(rng)
+    return sample_outside(dists["test"], dists["train"], rng)
+
+
 def check_choice(name: str, value: str, allowed: tuple[str, ...]) -> str:
     if value not in allowed:
         raise ValueError(f"{name} must be one of {allowed}; got {value!r}")
@@ -75,4 +87,4 @@ def check_choice(name: str, value: str, allowed: tuple[str, ...]) -> str:
 
 
 __all__ = ["PERTURBATIONS", "SPLITS", "Distribution", "Normal", "Uniform", "check_choice",
-           "sample_outside"]
+           "draw", "sample_outside", "uniform"]

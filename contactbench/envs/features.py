@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from scipy.spatial.transform import Rotation
 
 
 @njit(cache=True)
@@ -44,6 +45,23 @@ def pose_matrix(poses: np.ndarray) -> np.ndarray:
     p = np.asarray(poses, dtype=np.float64)
     flat = np.ascontiguousarray(p.reshape(-1, 7))
     return _pose_matrix_kernel(flat).reshape(*p.shape[:-1], 4, 4)
+
+
+def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pose (7,) of a * b for poses (7,) [x, y, z, qx, qy, qz, qw]."""
+    t = pose_matrix(a) @ pose_matrix(b)
+    return np.r_[t[:3, 3], Rotation.from_matrix(t[:3, :3]).as_quat()]
+
+
+def invert(a: np.ndarray) -> np.ndarray:
+    """Pose (7,) of a^-1."""
+    t = inverse(pose_matrix(a))
+    return np.r_[t[:3, 3], Rotation.from_matrix(t[:3, :3]).as_quat()]
+
+
+def pose(position, rotvec) -> np.ndarray:
+    """Pose (7,) from a position (3,) and a rotation vector (3,)."""
+    return np.r_[np.asarray(position, float), Rotation.from_rotvec(rotvec).as_quat()]
 
 
 def inverse(t: np.ndarray) -> np.ndarray:
@@ -191,8 +209,11 @@ def pad_points(points: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 __all__ = [
+    "compose",
     "inverse",
+    "invert",
     "pad_points",
+    "pose",
     "pose_matrix",
     "progress_point",
     "relative",

@@ -8,11 +8,12 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import run_open_loop
 
 import contactbench  # noqa: F401
 from contactbench.envs import features as F
 from contactbench.envs.context import Uniform, sample_outside
-from contactbench.envs.tasks.insert import DISTRIBUTIONS, InsertEnv, _compose, _pose
+from contactbench.envs.tasks.insert import DISTRIBUTIONS, InsertEnv
 
 
 @pytest.fixture(scope="module")
@@ -21,12 +22,6 @@ def env():
     yield e
     e.close()
 
-
-def _run_open_loop(e: InsertEnv, seed: int) -> dict:
-    _, info = e.reset(seed=seed)
-    for _ in range(info["nominal_length"] + 5):
-        _, _, _, _, info = e.step(np.zeros(6))
-    return info
 
 
 def test_context_distributions_follow_tables_7_4_and_7_5():
@@ -82,7 +77,7 @@ def test_success_and_sdf_reward_on_hand_built_states(env):
     r_higher = env._task_reward(env._evaluate())
     assert at_goal > r_lifted > r_higher
     # Inside the hole depth-wise but off the axis: not a success.
-    off = _compose(env.context.socket_pose, _pose((0.02, 0.0, 0.005), (0, 0, 0)))
+    off = F.compose(env.context.socket_pose, F.pose((0.02, 0.0, 0.005), (0, 0, 0)))
     env.world.set_pose(peg, off[:3], off[3:])
     assert not env._evaluate()["success"]
 
@@ -132,7 +127,7 @@ def test_nominal_records_contacts_wrenches_and_integrates(env):
 
 def test_open_loop_succeeds_and_a_wrong_nominal_fails():
     e = InsertEnv(perturbation="none", geometries=("rect_12", "round_16"))
-    assert all(_run_open_loop(e, s)["success"] for s in range(3))
+    assert all(run_open_loop(e, s)["success"] for s in range(3))
 
     def shifted(env_, ctx_hat, rng):
         moved = ctx_hat.socket_pose.copy()
@@ -140,7 +135,7 @@ def test_open_loop_succeeds_and_a_wrong_nominal_fails():
         return env_.plan_nominal(replace(ctx_hat, socket_pose=moved), rng)
 
     wrong = InsertEnv(perturbation="none", geometries=("rect_12",), nominal=shifted)
-    info = _run_open_loop(wrong, 0)
+    info = run_open_loop(wrong, 0)
     assert not info["success"] and info["tip_height_m"] > 0.01
     e.close()
     wrong.close()

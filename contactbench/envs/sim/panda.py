@@ -320,6 +320,14 @@ class Panda:
         self.last_torque = tau
         return tau
 
+    def hold(self, control_steps: int) -> None:
+        """Track the current set-point for ``control_steps`` (settling after a reset)."""
+        for _ in range(control_steps):
+            self.update_model()
+            for _ in range(self.world.physics.substeps):
+                self.apply_torques()
+                self.world.step()
+
     def command_gripper(self, width: float, force: float | None = None) -> None:
         """Position-controlled fingers closing to ``width`` (m) with at most ``force`` N each."""
         self.finger_target = width / 2

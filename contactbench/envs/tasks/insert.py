@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from contactbench.envs import features as F
 from contactbench.envs.base import NominalTaskEnv, RewardWeights, integrate, twist_between
-from contactbench.envs.context import Normal, Uniform, sample_outside
+from contactbench.envs.context import Normal, Uniform, draw, uniform
 from contactbench.envs.nominal import CONTACT_DISTANCE_M, NominalTrajectory
 from contactbench.envs.sim.panda import LEFT_FINGER, RIGHT_FINGER, Panda
 from contactbench.envs.sim.world import Shape, World
@@ -90,8 +90,6 @@ class InsertDistributions:
     psi_friction: dict[str, Normal]
 
 
-def _u(*pairs):
-    return Uniform(tuple(p[0] for p in pairs), tuple(p[1] for p in pairs))
 
 
 def _n(std, dim=3):
@@ -100,40 +98,28 @@ def _n(std, dim=3):
 
 MM = 1e-3
 DISTRIBUTIONS = InsertDistributions(
-    socket_position={"train": _u((-0.10, 0.10), (0.00, 0.05), (0.0, 0.0)),
-                     "test": _u((-0.10, 0.20), (-0.20, 0.20), (0.00, 0.10))},
+    socket_position={"train": uniform((-0.10, 0.10), (0.00, 0.05), (0.0, 0.0)),
+                     "test": uniform((-0.10, 0.20), (-0.20, 0.20), (0.00, 0.10))},
     socket_rotation={"train": _n(0.05), "test": _n(0.10)},
-    socket_friction={"train": _u((0.8, 1.2)), "test": _u((0.6, 1.4))},
-    peg_position={"train": _u((-0.01, 0.01), (-0.01, 0.01), (0.00, 0.01)),
-                  "test": _u((-0.05, 0.05), (-0.05, 0.05), (0.00, 0.05))},
+    socket_friction={"train": uniform((0.8, 1.2)), "test": uniform((0.6, 1.4))},
+    peg_position={"train": uniform((-0.01, 0.01), (-0.01, 0.01), (0.00, 0.01)),
+                  "test": uniform((-0.05, 0.05), (-0.05, 0.05), (0.00, 0.05))},
     peg_rotation={"train": _n(0.05), "test": _n(0.10)},
-    peg_friction={"train": _u((0.9, 1.1)), "test": _u((0.8, 1.2))},
-    psi_position={"narrow": _u((-0.5 * MM, 0.5 * MM), (-0.5 * MM, 0.5 * MM), (0.0, 0.5 * MM)),
-                  "wide": _u((-1.0 * MM, 1.0 * MM), (-1.0 * MM, 1.0 * MM), (0.0, 1.0 * MM))},
+    peg_friction={"train": uniform((0.9, 1.1)), "test": uniform((0.8, 1.2))},
+    psi_position={"narrow": uniform((-0.5 * MM, 0.5 * MM), (-0.5 * MM, 0.5 * MM), (0.0, 0.5 * MM)),
+                  "wide": uniform((-1.0 * MM, 1.0 * MM), (-1.0 * MM, 1.0 * MM), (0.0, 1.0 * MM))},
     psi_rotation={"narrow": _n(0.001), "wide": _n(0.01)},
     psi_friction={"narrow": _n(0.03, 1), "wide": _n(0.08, 1)},
 )
 WORKSPACE_CENTRE = np.array([0.0, 0.0, 0.0])
 
 
-def _draw(dists: dict, split: str, rng: np.random.Generator) -> np.ndarray:
-    if split == "train":
-        return dists["train"].sample(rng)
-    return sample_outside(dists["test"], dists["train"], rng)
 
 
-def _pose(position, rotvec) -> np.ndarray:
-    return np.r_[np.asarray(position, float), Rotation.from_rotvec(rotvec).as_quat()]
 
 
-def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    t = F.pose_matrix(a) @ F.pose_matrix(b)
-    return np.r_[t[:3, 3], Rotation.from_matrix(t[:3, :3]).as_quat()]
 
 
-def _invert(a: np.ndarray) -> np.ndarray:
-    t = F.inverse(F.pose_matrix(a))
-    return np.r_[t[:3, 3], Rotation.from_matrix(t[:3, :3]).as_quat()]
 
 
 def socket_shapes(d: PegHoleDims, wall: float = SOCKET_WALL) -> list[Shape]:
@@ -258,16 +244,12 @@ class InsertScene:
         q = self.robot.ik(ee_start)
         # Fingers start touching the peg so the grip holds from the first step.
         self.robot.reset(q, d.peg_size_m + FINGER_INSET)
-        peg = _compose(ee_start, ctx.peg_in_hand)
+        peg = F.compose(ee_start, ctx.peg_in_hand)
         w.set_pose(self.peg, peg[:3], peg[3:])
         self.robot.set_target(ee_start)
         # Squeeze 2 mm past the peg so the position motors hold GRIP_FORCE.
         self.robot.command_gripper(d.peg_size_m + FINGER_INSET - 0.002, GRIP_FORCE)
-        for _ in range(3):
-            self.robot.update_model()
-            for _ in range(w.physics.substeps):
-                self.robot.apply_torques()
-                w.step()
+        self.robot.hold(3)
 
     def contact_cloud(self) -> np.ndarray:
         """(M, 3) world points on the peg and what touches it within 1 mm."""
@@ -370,33 +352,33 @@ class InsertEnv(NominalTaskEnv):
         dist, split = DISTRIBUTIONS, self.split
         geometry = self.geometries[int(rng.integers(len(self.geometries)))]
         d = INDUSTREAL[geometry]
-        socket = _pose(WORKSPACE_CENTRE + _draw(dist.socket_position, split, rng),
-                       _draw(dist.socket_rotation, split, rng))
-        offset = _draw(dist.peg_position, split, rng) + np.array(
+        socket = F.pose(WORKSPACE_CENTRE + draw(dist.socket_position, split, rng),
+                       draw(dist.socket_rotation, split, rng))
+        offset = draw(dist.peg_position, split, rng) + np.array(
             [0.0, 0.0, d.hole_height_m + START_HEIGHT])
-        peg_start = _pose(offset, _draw(dist.peg_rotation, split, rng))
+        peg_start = F.pose(offset, draw(dist.peg_rotation, split, rng))
         return InsertContext(
             geometry=geometry, socket_pose=socket,
-            socket_friction=SOCKET_FRICTION * float(_draw(dist.socket_friction, split, rng)[0]),
-            peg_friction=PEG_FRICTION * float(_draw(dist.peg_friction, split, rng)[0]),
-            peg_start=peg_start, peg_in_hand=_pose((0.0, 0.0, GRASP_DEPTH), (math.pi, 0, 0)),
+            socket_friction=SOCKET_FRICTION * float(draw(dist.socket_friction, split, rng)[0]),
+            peg_friction=PEG_FRICTION * float(draw(dist.peg_friction, split, rng)[0]),
+            peg_start=peg_start, peg_in_hand=F.pose((0.0, 0.0, GRASP_DEPTH), (math.pi, 0, 0)),
             peg_mass=DENSITY * peg_volume(d))
 
     def _perturb(self, ctx: InsertContext, rng: np.random.Generator) -> InsertContext:
         dist, level = DISTRIBUTIONS, self.perturbation
-        ds = _pose(dist.psi_position[level].sample(rng), dist.psi_rotation[level].sample(rng))
-        dp = _pose(dist.psi_position[level].sample(rng), dist.psi_rotation[level].sample(rng))
+        ds = F.pose(dist.psi_position[level].sample(rng), dist.psi_rotation[level].sample(rng))
+        dp = F.pose(dist.psi_position[level].sample(rng), dist.psi_rotation[level].sample(rng))
         return replace(
-            ctx, socket_pose=_compose(ctx.socket_pose, ds),
+            ctx, socket_pose=F.compose(ctx.socket_pose, ds),
             socket_friction=max(0.0, ctx.socket_friction
                                 + float(dist.psi_friction[level].sample(rng)[0])),
             peg_friction=max(0.0, ctx.peg_friction
                              + float(dist.psi_friction[level].sample(rng)[0])),
-            peg_in_hand=_compose(ctx.peg_in_hand, dp))
+            peg_in_hand=F.compose(ctx.peg_in_hand, dp))
 
     def _ee_start(self, ctx: InsertContext) -> np.ndarray:
-        peg_world = _compose(ctx.socket_pose, ctx.peg_start)
-        return _compose(peg_world, _invert(ctx.peg_in_hand))
+        peg_world = F.compose(ctx.socket_pose, ctx.peg_start)
+        return F.compose(peg_world, F.invert(ctx.peg_in_hand))
 
     def _initialize_episode(self, ctx: InsertContext) -> None:
         self._ee0 = self._ee_start(ctx)
@@ -406,7 +388,7 @@ class InsertEnv(NominalTaskEnv):
         self.dims = d
         self.keypoints = peg_samples(ctx.geometry, self.fcfg.keypoints)
         self._sdf_points = peg_samples(ctx.geometry, SDF_POINTS)
-        self.goal_pose = _compose(ctx.socket_pose, _pose((0, 0, d.hole_bottom_z_m), (0, 0, 0)))
+        self.goal_pose = F.compose(ctx.socket_pose, F.pose((0, 0, d.hole_bottom_z_m), (0, 0, 0)))
         self._socket_inv = F.inverse(F.pose_matrix(ctx.socket_pose))
         self.camera_target = tuple(ctx.socket_pose[:3] + np.array([0, 0, 0.03]))
 
@@ -450,7 +432,7 @@ class InsertEnv(NominalTaskEnv):
         n = self.fcfg.contact_points
         cps, masks = zip(*(F.pad_points(F.transform_points(ti, p) if len(p) else p, n)
                            for ti, p in zip(te_inv, rec["cp"], strict=True)), strict=True)
-        goal = _compose(ctx_hat.socket_pose, _pose((0, 0, d.hole_bottom_z_m), (0, 0, 0)))
+        goal = F.compose(ctx_hat.socket_pose, F.pose((0, 0, d.hole_bottom_z_m), (0, 0, 0)))
         return NominalTrajectory(
             dt=self.dt, ee_poses=ee_poses, command_poses=np.asarray(rec["cmd"]),
             command_twists=np.asarray(rec["tw"]), object_poses=np.asarray(rec["obj"]),

@@ -13,14 +13,14 @@ from scipy.spatial.transform import Rotation
 
 from contactbench.envs import features as F
 from contactbench.envs.base import NominalTaskEnv, RewardWeights, integrate, twist_between
-from contactbench.envs.context import Normal, Uniform, sample_outside
+from contactbench.envs.context import Normal, Uniform, draw, uniform
 from contactbench.envs.nominal import NominalTrajectory
 from contactbench.envs.sim.panda import (
     LEFT_FINGER,
-    ImpedanceGains,
     PAD_SIZE,
     PAD_TIP,
     RIGHT_FINGER,
+    ImpedanceGains,
     Panda,
     wrench_in_frame,
 )
@@ -119,31 +119,26 @@ class PivotDistributions:
     psi_object_mass: dict[str, Normal]
 
 
-def _u(*pairs):
-    return Uniform(tuple(p[0] for p in pairs), tuple(p[1] for p in pairs))
 
 
 MM = 1e-3
 DISTRIBUTIONS = PivotDistributions(
-    object_friction={"train": _u((0.9, 1.1)), "test": _u((0.8, 1.2))},
-    object_mass={"train": _u((0.9, 1.1)), "test": _u((0.8, 1.2))},
-    block_position={"train": _u((0.0, 0.1), (-0.1, 0.1)),
-                    "test": _u((0.0, 0.2), (-0.2, 0.2))},
+    object_friction={"train": uniform((0.9, 1.1)), "test": uniform((0.8, 1.2))},
+    object_mass={"train": uniform((0.9, 1.1)), "test": uniform((0.8, 1.2))},
+    block_position={"train": uniform((0.0, 0.1), (-0.1, 0.1)),
+                    "test": uniform((0.0, 0.2), (-0.2, 0.2))},
     block_yaw={"train": Normal((0.0,), (0.1,)), "test": Normal((0.0,), (0.2,))},
-    block_friction={"train": _u((0.9, 1.1)), "test": _u((0.8, 1.2))},
-    psi_block_position={"narrow": _u((0.0, 5 * MM), (-1 * MM, 1 * MM)),
-                        "wide": _u((0.0, 10 * MM), (-1 * MM, 1 * MM))},
+    block_friction={"train": uniform((0.9, 1.1)), "test": uniform((0.8, 1.2))},
+    psi_block_position={"narrow": uniform((0.0, 5 * MM), (-1 * MM, 1 * MM)),
+                        "wide": uniform((0.0, 10 * MM), (-1 * MM, 1 * MM))},
     psi_block_yaw={"narrow": Normal((0.0,), (0.001,)), "wide": Normal((0.0,), (0.01,))},
-    psi_object_offset={"narrow": _u((-0.5 * MM, 0.5 * MM)), "wide": _u((-1 * MM, 1 * MM))},
+    psi_object_offset={"narrow": uniform((-0.5 * MM, 0.5 * MM)),
+                       "wide": uniform((-1 * MM, 1 * MM))},
     psi_block_friction={"narrow": Normal((0.0,), (0.03,)), "wide": Normal((0.0,), (0.08,))},
     psi_object_mass={"narrow": Normal((1.0,), (0.03,)), "wide": Normal((1.0,), (0.08,))},
 )
 
 
-def _draw(dists: dict, split: str, rng: np.random.Generator) -> np.ndarray:
-    if split == "train":
-        return dists["train"].sample(rng)
-    return sample_outside(dists["test"], dists["train"], rng)
 
 
 def block_pose(x: float, y: float, yaw: float) -> np.ndarray:
@@ -152,9 +147,6 @@ def block_pose(x: float, y: float, yaw: float) -> np.ndarray:
     return np.r_[x, y, 0.0, q]
 
 
-def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    t = F.pose_matrix(a) @ F.pose_matrix(b)
-    return np.r_[t[:3, 3], Rotation.from_matrix(t[:3, :3]).as_quat()]
 
 
 def pusher_frame(block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -243,16 +235,12 @@ class PivotScene:
                        localInertiaDiagonal=tuple(unit * ctx.object_mass))
         start = start_geometry(ctx.object)[0].copy()
         start[1] += ctx.object_offset
-        pose = _compose(ctx.block_pose, start)
+        pose = F.compose(ctx.block_pose, start)
         w.set_pose(self.body, pose[:3], pose[3:])
         self.robot.reset(self.robot.ik(ee_start), 0.0)
         self.robot.set_target(ee_start)
         self.robot.command_gripper(0.0, 20.0)
-        for _ in range(3):
-            self.robot.update_model()
-            for _ in range(w.physics.substeps):
-                self.robot.apply_torques()
-                w.step()
+        self.robot.hold(3)
 
 
 def _min_jerk(s: float) -> float:
@@ -325,13 +313,13 @@ class PivotEnv(NominalTaskEnv):
     def _sample_context(self, rng: np.random.Generator) -> PivotContext:
         d, split = DISTRIBUTIONS, self.split
         name = self.objects[int(rng.integers(len(self.objects)))]
-        xy = BLOCK_CENTRE + _draw(d.block_position, split, rng)
-        yaw = float(_draw(d.block_yaw, split, rng)[0])
+        xy = BLOCK_CENTRE + draw(d.block_position, split, rng)
+        yaw = float(draw(d.block_yaw, split, rng)[0])
         return PivotContext(
             object=name, block_pose=block_pose(xy[0], xy[1], yaw),
-            block_friction=float(_draw(d.block_friction, split, rng)[0]),
-            object_friction=STANDARD_MU_ENV * float(_draw(d.object_friction, split, rng)[0]),
-            object_mass=STANDARD_MASS[name] * float(_draw(d.object_mass, split, rng)[0]),
+            block_friction=float(draw(d.block_friction, split, rng)[0]),
+            object_friction=STANDARD_MU_ENV * float(draw(d.object_friction, split, rng)[0]),
+            object_mass=STANDARD_MASS[name] * float(draw(d.object_mass, split, rng)[0]),
             object_offset=0.0)
 
     def _perturb(self, ctx: PivotContext, rng: np.random.Generator) -> PivotContext:
@@ -339,7 +327,7 @@ class PivotEnv(NominalTaskEnv):
         dxy = d.psi_block_position[level].sample(rng)
         dyaw = float(d.psi_block_yaw[level].sample(rng)[0])
         # The position error is along the block's own axes (x: out of its face).
-        shifted = _compose(ctx.block_pose, np.r_[dxy, 0.0, Rotation.from_euler(
+        shifted = F.compose(ctx.block_pose, np.r_[dxy, 0.0, Rotation.from_euler(
             "z", dyaw).as_quat()])
         return replace(
             ctx, block_pose=shifted,
@@ -352,7 +340,7 @@ class PivotEnv(NominalTaskEnv):
     def _contact_ee(self, block: np.ndarray, contact_b: np.ndarray) -> np.ndarray:
         """Grasp-frame pose (7,) whose fingertip sits at ``contact_b`` (3,, block frame)."""
         quat, edge = pusher_frame(block)
-        return _compose(block, np.r_[contact_b - Rotation.from_quat(quat).apply(edge), quat])
+        return F.compose(block, np.r_[contact_b - Rotation.from_quat(quat).apply(edge), quat])
 
     def _initialize_episode(self, ctx: PivotContext) -> None:
         # The robot starts behind the contact it believes in (the observed context).
@@ -406,8 +394,8 @@ def hold_nominal(start: np.ndarray, ctx: PivotContext, dt: float,
     """
     start_b, goal_b, _ = start_geometry(ctx.object)
     offset = np.array([0.0, ctx.object_offset, 0.0])
-    obj = _compose(ctx.block_pose, np.r_[start_b[:3] + offset, start_b[3:]])
-    goal = _compose(ctx.block_pose, np.r_[goal_b[:3] + offset, goal_b[3:]])
+    obj = F.compose(ctx.block_pose, np.r_[start_b[:3] + offset, start_b[3:]])
+    goal = F.compose(ctx.block_pose, np.r_[goal_b[:3] + offset, goal_b[3:]])
     return NominalTrajectory(
         dt=dt, ee_poses=start[None], command_poses=start[None], command_twists=np.zeros((1, 6)),
         object_poses=obj[None], contact_points=np.zeros((1, capacity, 3)),
@@ -454,7 +442,7 @@ def nominal_from_plan(plan: PivotPlan, ctx: PivotContext, start: np.ndarray, dt:
     shift = Rotation.from_quat(quat).apply(edge_ee)
 
     def ee_at(contact_b: np.ndarray) -> np.ndarray:
-        return _compose(block, np.r_[contact_b + offset - shift, quat])
+        return F.compose(block, np.r_[contact_b + offset - shift, quat])
 
     last_knot = len(plan.times) - 1
     first, last = plan.at(plan.times[0]), plan.at(plan.times[-1])
@@ -494,7 +482,7 @@ def nominal_from_plan(plan: PivotPlan, ctx: PivotContext, start: np.ndarray, dt:
     recorded = states[:-1]  # the state at the start of each step
     objects, clouds, wrenches = [], [], []
     for st in recorded:
-        objects.append(_compose(block, np.r_[st.pose[:3] + offset, st.pose[3:]]))
+        objects.append(F.compose(block, np.r_[st.pose[:3] + offset, st.pose[3:]]))
         pts = [F.transform_points(tb, plan.env_points[st.knot] + offset)]
         wr = np.zeros((3, 6))
         if st.touching:
@@ -507,7 +495,7 @@ def nominal_from_plan(plan: PivotPlan, ctx: PivotContext, start: np.ndarray, dt:
         clouds.append(F.pad_points(F.transform_points(te_inv, np.concatenate(pts)), capacity))
         wrenches.append(wr)
     cps, masks = zip(*clouds, strict=True)
-    goal = _compose(block, np.r_[last.pose[:3] + offset, last.pose[3:]])
+    goal = F.compose(block, np.r_[last.pose[:3] + offset, last.pose[3:]])
     return NominalTrajectory(
         dt=dt, ee_poses=np.asarray([st.ee for st in recorded]),
         command_poses=np.asarray(commands), command_twists=np.asarray(twists),
