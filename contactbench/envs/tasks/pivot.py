@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from functools import cache
+from functools import cache, lru_cache
 from typing import Any, ClassVar
 
 import numpy as np
@@ -36,7 +36,7 @@ from contactbench.planners.pivot import (
     plan_pivot,
     stocs_problem,
 )
-from contactbench.planners.result import PlanStatus
+from contactbench.planners.result import PlanResult, PlanStatus
 
 BLOCK_SIZE = (0.10, 0.30)  # x (depth behind the face), y (along the face), m
 BLOCK_HEIGHT = 0.08  # PivotProblem's default: taller than every object lying
@@ -167,6 +167,17 @@ def pusher_frame(block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     s = 1.0 if F.pose_matrix(block)[0, 0] > 0 else -1.0  # block x . world x
     rot = np.array([[s, 0.0, 0.0], [0.0, -s, 0.0], [0.0, 0.0, -1.0]])
     return Rotation.from_matrix(rot).as_quat(), np.array([-s * PAD_SIZE[0] / 2, 0.0, PAD_TIP])
+
+
+@lru_cache(maxsize=64)
+def cached_plan(name: str, mass: float, mu_env: float) -> PlanResult[PivotPlan]:
+    """STOCS pivot for one (object, mass, friction); repeated contexts reuse the plan.
+
+    STOCS is deterministic, so a repeated context (the same seed reset twice,
+    as Gymnasium's checker does) gets the identical plan at no cost.
+    """
+    return plan_pivot(PivotProblem(object=name, mass=mass, mu_env=mu_env, mu_mnp=PLAN_MU_MNP,
+                                   contact_offset=CONTACT_OFFSET[name]))
 
 
 @cache
@@ -358,9 +369,7 @@ class PivotEnv(NominalTaskEnv):
 
     def plan_nominal(self, ctx_hat: PivotContext, rng: np.random.Generator
                      ) -> NominalTrajectory:
-        res = plan_pivot(PivotProblem(object=ctx_hat.object, mass=ctx_hat.object_mass,
-                                      mu_env=ctx_hat.mu_env, mu_mnp=PLAN_MU_MNP,
-                                      contact_offset=CONTACT_OFFSET[ctx_hat.object]))
+        res = cached_plan(ctx_hat.object, float(ctx_hat.object_mass), float(ctx_hat.mu_env))
         self.plan_result = res
         if res.trajectory is None:
             return hold_nominal(self.initial_command, ctx_hat, self.dt,
