@@ -31,33 +31,46 @@ against the block face. Turning from one to the other is a +90 deg
 (counter-clockwise) rotation: the far end (the top face) rises, the base's
 upper edge slides down the block face and its lower edge slides away from
 the block along the table by the object's thickness (a ladder standing up).
-The object may only roll off that corner, never into the block or the
-table; no 90 deg turn the other way stays out of both.
+The other way round (top against the block, base outwards) would end with
+the pushed face, the base, under the object on the table, so the base is
+the end that starts against the block.
 
 The robot's sticking contact c_mnp (eq. 4.5: push-only, inside the cone
-mu_mnp) is one point on the far end face (the top face), pushing along its
-inward normal -z. That face is the only one a pusher can keep touching all
-the way: lying, it faces away from the block, so the push presses the
-object onto the block while the sticking friction lifts the far end (the
-torque that stands it up comes from that friction, mu_mnp = 1); upright, it
-is the top, and the push holds the object down onto the table and against
-the block. The point sits ``contact_offset`` of the half-thickness toward
-the object's +x side (below the axis while lying, away from the block when
-upright); see :class:`PivotProblem` for the measured choice.
+mu_mnp) is one point on the far end face, the top, pushing along its inward
+normal -z. It is the only face a pusher can keep touching all the way:
+lying, it faces away from the block, and the push presses the object onto
+the block while the sticking friction (mu_mnp = 1) lifts the far end, which
+is the torque that stands it up; upright, it is the top, and the push holds
+the object on the table and against the block. Along that face the point
+sits at ``contact_offset`` of the half-thickness from the axis, positive
+towards the object's +x side (the table side while lying, away from the
+block when upright); see :data:`DEFAULT_CONTACT_OFFSET`.
+
+Thesis equations
+----------------
+Start and goal are the box constraints of eq. 4.7b (``start_tol``,
+``goal_tol``); the pose, force and velocity bounds are eq. 4.2; each
+environment index point gets the distance complementarity of eq. 4.3 (phi
+from the block-and-table SDF), the polyhedral cone of eq. 4.4 (mu_env, two
+edges in 2-D) and the sliding complementarity of eq. 4.7e; c_mnp the
+push-only cone of eq. 4.5; every knot the quasi-dynamic balance of eq. 4.6
+and backward Euler, eq. 4.7d; the finite MPCC is eq. 4.8, solved by the
+exchange loop of Alg. 4.1 (:func:`contactbench.planners.stocs.plan`).
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+import time
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import trimesh
 
 from contactbench.geometry.assets import make_bottle, make_box, make_extrusion, make_peg
 from contactbench.geometry.mesh import as_watertight
-from contactbench.geometry.pointcloud import PointCloud
+from contactbench.geometry.pointcloud import PointCloud, planar_contour
 from contactbench.geometry.sdf import SDFGrid, build_sdf
 from contactbench.geometry.transforms import quat_to_matrix, xz_to_se3
 from contactbench.planners import sip
@@ -70,10 +83,6 @@ from contactbench.planners.stocs import (
     StocsTrajectory,
     plan,
 )
-
-# planar_contour is a geometry routine that lives in the reproduce layer;
-# it should move to contactbench.geometry (planners must not import upward).
-from contactbench.reproduce.stocs import planar_contour
 
 OBJECTS = ("peg", "box", "bottle")
 """The Pivot objects of thesis Fig. 7.5."""
@@ -90,14 +99,14 @@ the three objects span 5 to 20 cm in length; lying, it rests on its
 PEG_DENSITY = 8000.0
 """kg/m^3 (steel) for the IndustReal peg: 0.102 kg."""
 
-STANDARD_MASS = {"peg": PEG_DENSITY * 1.273129245e-05, "box": 0.3, "bottle": 0.3}
+STANDARD_MASS = {"peg": PEG_DENSITY * float(make_peg("rect", 16).volume), "box": 0.3,
+                 "bottle": 0.3}
 """Standard masses, kg (thesis Table 7.4 multiplies them by U[0.8, 1.2]).
 
 peg: steel at 8000 kg/m^3 over its 1.2731e-5 m^3 (15.96 mm square, 50 mm
-long), 0.102 kg. box: 0.3 kg
-(250 kg/m^3, a filled cardboard box). bottle: 0.3 kg (400 kg/m^3, a half
-empty mustard bottle; a full YCB 006 bottle is 0.6 kg). The thesis gives
-no masses.
+long), 0.102 kg. box: 0.3 kg (250 kg/m^3, a filled cardboard box). bottle:
+0.3 kg (400 kg/m^3, a half-empty mustard bottle; a full YCB 006 bottle is
+0.6 kg). The thesis gives no masses.
 """
 
 STANDARD_MU_ENV = 0.5
@@ -106,10 +115,29 @@ STANDARD_MU_ENV = 0.5
 STANDARD_MU_MNP = 1.0
 """Finger vs object: the thesis' STOCS default."""
 
+DEFAULT_CLOUD_RESOLUTION = {"peg": 0.002, "box": 0.006, "bottle": 0.004}
+"""Contour spacing per object, m: about 60-100 points (plus the hull corners).
+
+The box's faces are flat, so 6 mm loses nothing against 4 mm and measured
+faster (10 samples: median 6.8 s against 11.5 s, all SUCCESS); the bottle's
+curved shoulders keep 4 mm (6 mm was no faster).
+"""
+
+DEFAULT_CONTACT_OFFSET = {"peg": 0.8, "box": 0.8, "bottle": 0.4}
+"""c_mnp's place on the top face per object (:attr:`PivotProblem.contact_offset`).
+
+Planning alone does not decide it: with the final settings, offset 0 and
+these both planned 30 of 30 samples (seed 0, see :func:`plan_pivot`). These
+are the values the Pivot-v0 environment measured in simulation (a fingertip
+at 0.8 of the bottle's half-depth sits on its sloped shoulder and slid off;
+at 0.4 it is on the cap's top). Offsets that leave the top face fail: at
+-0.5 the bottle's point lies on the side of the cap and 0 of 10 planned
+(measured before the corner points of :func:`section_cloud`). A mesh
+object gets 0, the centre.
+"""
+
 ACTIVE_FORCE_N = 1e-3
 """An environment index point counts as a contact in :class:`PivotPlan` above this force."""
-
-GRAVITY = 9.81
 
 
 # -- geometry (cached) -----------------------------------------------------------------
@@ -118,7 +146,8 @@ GRAVITY = 9.81
 def pivot_object_mesh(name: str) -> trimesh.Trimesh:
     """The named object's mesh in the Pivot object frame (a fresh copy).
 
-    peg: ``make_peg("rect", 16)``, 16 x 16 x 50 mm; box: :data:`BOX_EXTENTS_M`;
+    peg: ``make_peg("rect", 16)``, 15.96 mm square, 50 mm long; box:
+    :data:`BOX_EXTENTS_M`;
     bottle: ``make_bottle()`` turned 90 deg about z so that its 6 cm depth
     lies along x, i.e. it lies on its wide face and the y = 0 section is its
     6 cm profile with the shoulders, neck and cap. All have the base centre
@@ -146,21 +175,25 @@ def _check_name(name: object) -> str:
 
 
 @functools.lru_cache(maxsize=16)
-def environment_sdf(block_height: float, resolution: float = 0.002,
+def environment_sdf(block_height: float, resolution: float = 0.001,
                     reach: float = 0.30) -> SDFGrid:
     """SDF of the table and the block in the block frame, cached per process.
 
     The scene is an extrusion along y of an L-shaped profile: the table slab
     (z in [-0.05, 0]) and the block (x in [-0.1, 0], z up to
-    ``block_height``). The grid covers x, z in [-0.04, reach] and |y| <= 2
-    corners (planar STOCS only queries y = 0) with corners on x = 0 and z = 0, so the
-    two faces are sampled exactly. It depends only on these three numbers,
-    hence the in-process cache: every env reset reuses it.
+    ``block_height``). The grid covers x and z in [-0.04, reach] and two
+    corners either side of y = 0 (planar STOCS queries y = 0 only), with
+    corners on x = 0 and z = 0, so both faces are sampled exactly. It
+    depends only on these three numbers, hence the in-process cache: every
+    env reset after the first reuses it (a build at 1 mm takes about 0.7 s).
 
     Parameters
     ----------
-    block_height, resolution, reach
+    block_height, resolution
         m.
+    reach
+        m: the grid's extent past the block face and above the table; it
+        must hold the object in every pose (:func:`stocs_problem` sizes it).
     """
     res = float(resolution)
     far = reach + 0.1
@@ -171,7 +204,7 @@ def environment_sdf(block_height: float, resolution: float = 0.002,
     hi = math.ceil(reach / res) * res
     band = 2 * res  # planar STOCS queries y = 0 only
     bounds = np.array([[lo, -band, lo], [hi, band, hi]])
-    # No disk cache: a build takes ~0.2 s, and env resets should not write files.
+    # No disk cache: the build is short, and env resets should not write files.
     return build_sdf(scene, res, bounds=bounds, cache=False)
 
 
@@ -188,12 +221,12 @@ class _ObjectModel:
 
 
 @functools.lru_cache(maxsize=16)
-def _named_model(name: str, resolution: float) -> _ObjectModel:
-    return _model(_object_mesh(name), resolution)
+def _named_model(name: str, resolution: float, inset: float) -> _ObjectModel:
+    return _model(_object_mesh(name), resolution, inset)
 
 
-def _model(mesh: trimesh.Trimesh, resolution: float) -> _ObjectModel:
-    cloud = planar_contour(mesh, resolution)
+def _model(mesh: trimesh.Trimesh, resolution: float, inset: float) -> _ObjectModel:
+    cloud = section_cloud(mesh, resolution, inset)
     p = cloud.points
     return _ObjectModel(
         cloud=cloud, com=np.asarray(mesh.center_mass, dtype=float),
@@ -201,6 +234,74 @@ def _model(mesh: trimesh.Trimesh, resolution: float) -> _ObjectModel:
         length=float(p[:, 2].max() - p[:, 2].min()),
         thickness=float(p[:, 0].max() - p[:, 0].min()),
         x_range=(float(p[:, 0].min()), float(p[:, 0].max())))
+
+
+def section_vertices(mesh: trimesh.Trimesh) -> np.ndarray:
+    """(V, 2) float64: (x, z) vertices of the mesh's section by y = 0 (object frame)."""
+    lines = trimesh.intersections.mesh_plane(mesh, plane_normal=[0.0, 1.0, 0.0],
+                                             plane_origin=[0.0, 0.0, 0.0])
+    return np.unique(np.round(lines.reshape(-1, 3)[:, [0, 2]], 12), axis=0)
+
+
+def section_cloud(mesh: trimesh.Trimesh, resolution: float,
+                  corner_inset: float = 1e-3) -> PointCloud:
+    """The y = 0 section's contour cloud plus points at the corners of its convex hull.
+
+    Only hull vertices can touch a plane first, and the table and the block
+    face are planes; the evenly spaced contour
+    (:func:`~contactbench.geometry.pointcloud.planar_contour`) misses the
+    section's corners by up to ``resolution / 2``, which a pivot, turning
+    about those corners, turns into penetration of the real shape. So every
+    hull vertex is added, except that a sharp one (turning by 45 deg or
+    more) is replaced by two points ``corner_inset`` from it along its two
+    edges: an exact corner would sit in the block's inner corner at the
+    start and the goal, where the SDF's gradient (one cell each side) is the
+    average of the two faces' normals; measured, 5 of 10 pegs and 7 of 10
+    boxes then failed the checker (friction cone or friction power). With
+    the inset equal to the SDF spacing (1 mm) all 20 planned and the real
+    corner penetrates at most ``corner_inset * sin(45 deg)`` (0.71 mm
+    measured; the contour alone let the box's corners in by 2.1 mm). The
+    inset must exceed the oracle's duplicate radius d_min / sqrt(2) (0.71
+    mm) or only one of the pair is ever instantiated: at 0.5 mm none of 20
+    pegs and boxes planned. Contour points closer than ``resolution / 2``
+    to an added point are dropped.
+
+    Returns
+    -------
+    PointCloud
+        points (N, 3), object frame, y = 0; normals (N, 3) outward (at a hull
+        vertex the bisector of its two hull edges' normals).
+    """
+    from scipy.spatial import ConvexHull
+
+    contour = planar_contour(mesh, resolution)
+    xz = section_vertices(mesh)
+    v = xz[ConvexHull(xz).vertices]  # counter-clockwise in (x, z)
+    edge = np.roll(v, -1, axis=0) - v  # from v[i] to v[i + 1]
+    length = np.linalg.norm(edge, axis=1)
+    u = edge / length[:, None]
+    n_edge = np.stack([u[:, 1], -u[:, 0]], axis=1)  # outward for counter-clockwise
+    u_in, n_in = np.roll(u, 1, axis=0), np.roll(n_edge, 1, axis=0)  # the edge ending at v[i]
+    turn = np.arccos(np.clip(np.sum(u_in * u, axis=1), -1.0, 1.0))
+    pts, nrm = [], []
+    for i in range(len(v)):
+        if turn[i] < np.pi / 4:
+            n = n_in[i] + n_edge[i]
+            pts.append(v[i])
+            nrm.append(n / np.linalg.norm(n))
+        else:
+            d_in = min(corner_inset, 0.5 * float(np.roll(length, 1)[i]))
+            d_out = min(corner_inset, 0.5 * float(length[i]))
+            pts += [v[i] - d_in * u_in[i], v[i] + d_out * u[i]]
+            nrm += [n_in[i], n_edge[i]]
+    extra = np.asarray(pts)
+    near = (np.linalg.norm(contour.points[:, None, [0, 2]] - extra[None], axis=2).min(axis=1)
+            < 0.5 * resolution)
+    zeros = np.zeros((len(extra), 1))
+    return PointCloud(
+        np.concatenate([contour.points[~near], np.hstack([extra[:, :1], zeros, extra[:, 1:]])]),
+        np.concatenate([contour.normals[~near],
+                        np.hstack([np.asarray(nrm)[:, :1], zeros, np.asarray(nrm)[:, 1:]])]))
 
 
 def _top_point(mesh: trimesh.Trimesh, x: float) -> tuple[np.ndarray, np.ndarray]:
@@ -247,7 +348,7 @@ class PivotProblem:
         module docstring (+z upright, base lowest, profile at y = 0).
     mass
         kg; None takes :data:`STANDARD_MASS` of a named object (required
-        for a mesh). Inertia follows from the mesh at uniform density.
+        for a mesh). COM and inertia follow from the mesh at uniform density.
     mu_env
         Friction object vs table and block (default :data:`STANDARD_MU_ENV`).
     mu_mnp
@@ -257,23 +358,32 @@ class PivotProblem:
         6 cm box and bottle), so the base's upper edge slides down the
         block face and never meets its top edge.
     knots, dt
-        N = T + 1 knots and the step, s (thesis / STOCS-3D: 11 and 0.1, a
-        1 s pivot).
+        N = T + 1 knots and the step, s: the thesis' (STOCS-3D's) 11 and
+        0.1, a 1 s pivot.
     cloud_resolution
-        Spacing of the 2-D contour cloud, m; None: 2 mm for the peg (64
-        points), 4 mm for the box and bottle (about 130 and 110 points).
+        Spacing of the 2-D contour cloud (:func:`section_cloud`), m; None:
+        :data:`DEFAULT_CLOUD_RESOLUTION` (a mesh object: 4 mm).
     sdf_resolution
-        Environment SDF grid spacing, m (2 mm, as the thesis' 2-D tasks).
+        Environment SDF grid spacing, m, and the corner inset of
+        :func:`section_cloud`. 1 mm instead of the 2 mm of the thesis' 2-D
+        tasks: the SDF's gradient is blurred one cell around the block's
+        inner corner, where the object starts and ends; with 2 mm, 5 of 10
+        pegs failed the checker's friction cone, with 1 mm 9 of 10 (before
+        the corner points and tolerances below; now 10 of 10).
     contact_offset
         Where c_mnp sits on the top face: abscissa ``contact_offset *
-        thickness / 2`` in the object frame (+1 the +x edge, the table side
-        while lying). 0.8: measured more reliable than the centre (see the
-        module's reliability notes in :func:`plan_pivot`).
+        thickness / 2`` from the section's centre line, object frame, +1 the
+        +x edge. None: :data:`DEFAULT_CONTACT_OFFSET`.
     start_tol, goal_tol
-        Box tolerance on x, z and theta at the first / last knot (STOCS-3D
-        1e-3: at most 4e-3 rad off upright).
+        Box tolerance on x, z and theta at the first / last knot (eq. 4.7b).
+        1e-5 instead of STOCS-3D's 1e-3: both poses are known exactly
+        (:func:`touching_pose`), and a 1 mm box let knot 0's contacts
+        wander into the blurred corner cell of the SDF, so the first run
+        failed the cone check more often (peg median 3.3 s with 1e-3, 2.0 s
+        with 1e-5; all 30 samples SUCCESS either way). The goal is then
+        upright within 4e-5 rad.
     time_limit
-        Seconds for the whole STOCS run before it stops with TIMEOUT.
+        Seconds for :func:`plan_pivot` (all its runs) before TIMEOUT.
     """
 
     object: str | trimesh.Trimesh = "peg"
@@ -285,9 +395,9 @@ class PivotProblem:
     dt: float = 0.1
     cloud_resolution: float | None = None
     sdf_resolution: float = 0.001
-    contact_offset: float = 0.8
-    start_tol: float = 1e-3
-    goal_tol: float = 1e-3
+    contact_offset: float | None = None
+    start_tol: float = 1e-5
+    goal_tol: float = 1e-5
     time_limit: float = 60.0
     _mesh: trimesh.Trimesh = field(init=False, repr=False)
 
@@ -322,8 +432,9 @@ class PivotProblem:
                 or self.knots < 3):
             raise ValueError(f"knots must be an integer >= 3; got {self.knots!r}")
         off = self.contact_offset
-        if (isinstance(off, bool) or not isinstance(off, int | float | np.floating)
-                or not -0.95 <= off <= 0.95):
+        if off is not None and (isinstance(off, bool)
+                                or not isinstance(off, int | float | np.floating)
+                                or not -0.95 <= off <= 0.95):
             raise ValueError("contact_offset must be in [-0.95, 0.95] (a fraction of the "
                              f"half-thickness from the top face's centre); got "
                              f"{self.contact_offset!r}")
@@ -357,7 +468,14 @@ class PivotProblem:
         """The contour spacing in use, m."""
         if self.cloud_resolution is not None:
             return float(self.cloud_resolution)
-        return 0.002 if self.object == "peg" else 0.004
+        return DEFAULT_CLOUD_RESOLUTION[self.object] if isinstance(self.object, str) else 0.004
+
+    @property
+    def offset(self) -> float:
+        """The contact offset in use (``contact_offset`` or its default)."""
+        if self.contact_offset is not None:
+            return float(self.contact_offset)
+        return DEFAULT_CONTACT_OFFSET[self.object] if isinstance(self.object, str) else 0.0
 
 
 # -- the plan ----------------------------------------------------------------------------
@@ -468,14 +586,14 @@ def stocs_problem(problem: PivotProblem) -> StocsProblem:
     """
     p = problem
     if isinstance(p.object, str):
-        model = _named_model(p.object, p.resolution)
+        model = _named_model(p.object, p.resolution, float(p.sdf_resolution))
     else:
-        model = _model(p.mesh, p.resolution)
+        model = _model(p.mesh, p.resolution, float(p.sdf_resolution))
     reach = max(0.30, math.ceil((model.length + 0.06) / 0.05) * 0.05)
     sdf = environment_sdf(float(p.block_height), float(p.sdf_resolution), reach)
     x0, x1 = model.x_range
     centre, half = 0.5 * (x0 + x1), 0.5 * (x1 - x0)
-    point, normal = _top_point(p.mesh, centre + p.contact_offset * half)
+    point, normal = _top_point(p.mesh, centre + p.offset * half)
     mass = p.object_mass
     pts = model.cloud.points
     return StocsProblem(
@@ -487,17 +605,42 @@ def stocs_problem(problem: PivotProblem) -> StocsProblem:
         friction_edges=2, start_tol=float(p.start_tol), goal_tol=float(p.goal_tol))
 
 
-def default_config(problem: PivotProblem) -> StocsConfig:
-    """STOCS settings for a pivot (deviations from the thesis' defaults measured, see below)."""
+def default_config(problem: PivotProblem, strict_step: bool = False) -> StocsConfig:
+    """STOCS settings for a pivot: the thesis' TAMVO + SD + TS (Alg. 4.3, n_t = 1,
+    N_s = [1e-2]) and N^max = 20, with one measured deviation.
+
+    tau (eq. 4.3 / 4.7e relaxation) runs from 1e-4, STOCS-3D's fixed value,
+    down to 1e-6 instead of :class:`ComplementaritySchedule`'s 1e-2 to 1e-4:
+    at 1e-4 a point 2-4 mm off the block or the table may still carry
+    0.03-0.05 N, and near the block's inner corner, where the SDF's normal
+    swaps from one face to the other, such forces left the friction cone in
+    the checker or the iterate wandered off (10 samples per object, seed 0:
+    26 of 30 SUCCESS with the default schedule, one peg knot 7 cm deep in
+    the table; 30 of 30 with this one).
+
+    ``strict_step``: ``stable_index_stop=False``, i.e. stop only when all
+    four conditions of section 4.3.2 hold (the retry of :func:`plan_pivot`).
+    """
     return StocsConfig(
-        oracle=sip.OracleConfig(kind="mvo"),
         complementarity=ComplementaritySchedule(tau_0=1e-4, rho=0.1, tau_min=1e-6),
-        exchange=sip.ExchangeConfig(time_limit=float(problem.time_limit)))
+        exchange=sip.ExchangeConfig(time_limit=float(problem.time_limit),
+                                    stable_index_stop=not strict_step))
 
 
 def plan_pivot(problem: PivotProblem, cfg: StocsConfig | None = None,
                ) -> PlanResult[PivotPlan]:
     """Plan the pivot with STOCS (Alg. 4.1) and check it on the full contour.
+
+    With ``cfg=None`` it runs :func:`default_config`, and if that result is
+    not a SUCCESS, once more with ``strict_step=True`` in the time left of
+    ``problem.time_limit``. The first run stops as soon as the index set is
+    stable and conditions 2-4 hold; when its last step was still large, the
+    SDF normals it linearised (eqs. 4.3 / 4.4 at the previous iterate) no
+    longer match the final poses and the checker may find friction outside
+    the cone. Measured on an earlier set-up (box, 20 samples): 15 of 20
+    passed with the first kind of run alone, 20 of 20 with the strict kind
+    alone, whose median was 7.6 s against 6.3 s; so the strict run is the
+    fallback, not the default.
 
     Parameters
     ----------
@@ -505,7 +648,7 @@ def plan_pivot(problem: PivotProblem, cfg: StocsConfig | None = None,
         The request; geometry (contour cloud, environment SDF) is cached per
         process, so repeated calls only pay for the optimisation.
     cfg
-        STOCS settings; None: :func:`default_config`.
+        STOCS settings for a single run instead of the two above.
 
     Returns
     -------
@@ -514,16 +657,31 @@ def plan_pivot(problem: PivotProblem, cfg: StocsConfig | None = None,
         (penetration <= 1 mm, balance, cones, complementarity, start / goal);
         otherwise INFEASIBLE, NOT_CONVERGED or TIMEOUT with the checker's and
         the exchange's diagnostics (a trajectory is still attached when
-        STOCS produced one). Never raises for a planning failure.
+        STOCS produced one). ``stats`` are the last run's, with ``time_s``
+        over all runs and ``attempts``. Never raises for a planning failure.
     """
-    cfg = cfg or default_config(problem)
+    t0 = time.perf_counter()
     sp = stocs_problem(problem)
-    res = plan(sp, cfg)
-    stats = {**res.stats, "object": problem.object if isinstance(problem.object, str)
-             else "mesh", "mass": problem.object_mass, "mu_env": float(problem.mu_env)}
-    if res.trajectory is None:
-        return PlanResult(res.status, None, stats, res.diagnostics)
-    return PlanResult(res.status, _to_plan(sp, res.trajectory), stats, res.diagnostics)
+    tries = [cfg] if cfg is not None else [default_config(problem),
+                                           default_config(problem, strict_step=True)]
+    diagnostics: list[str] = []
+    attempts = 0
+    for c in tries:
+        left = float(problem.time_limit) - (time.perf_counter() - t0)
+        if attempts and left < 1.0:
+            break
+        if cfg is None:
+            c = replace(c, exchange=replace(c.exchange, time_limit=left))
+        res = plan(sp, c)
+        attempts += 1
+        diagnostics += [f"attempt {attempts}: {d}" for d in res.diagnostics if d]
+        if res.ok:
+            break
+    stats = {**res.stats, "time_s": time.perf_counter() - t0, "attempts": attempts,
+             "object": problem.object if isinstance(problem.object, str) else "mesh",
+             "mass": problem.object_mass, "mu_env": float(problem.mu_env)}
+    plan_out = None if res.trajectory is None else _to_plan(sp, res.trajectory)
+    return PlanResult(res.status, plan_out, stats, diagnostics)
 
 
 def _to_plan(sp: StocsProblem, traj: StocsTrajectory) -> PivotPlan:

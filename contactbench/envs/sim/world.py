@@ -191,7 +191,11 @@ class World:
         """A rigid body whose collision shape is the convex hull of ``vertices`` (N, 3).
 
         Bullet simulates moving meshes by their convex hull; ``faces`` (F, 3)
-        only shape the visual.
+        only shape the visual. The hull keeps Bullet's collision margin, so
+        it acts about 1 mm larger than its vertices (a lying box hull placed
+        touching table and block was pushed 5 mm out, and a zero margin made
+        the hull contacts unreliable: measured); prefer primitives where the
+        shape is one.
         """
         v = np.asarray(vertices, dtype=np.float64).tolist()
         col = pb.createCollisionShape(pb.GEOM_MESH, vertices=v, physicsClientId=self.client)

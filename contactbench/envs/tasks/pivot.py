@@ -55,6 +55,7 @@ CONTACT_OFFSET = {"peg": 0.8, "box": 0.8, "bottle": 0.4}
 PLAN_MU_MNP = 1.0  # the thesis' finger friction; the pads have margin (FINGER_FRICTION)
 TIME_SCALE = 2.0  # the 1 s STOCS plan is executed over 2 s
 APPROACH_S, HOLD_S, RETREAT_S, SETTLE_S = 0.5, 0.3, 0.4, 0.4
+PUSH_TILT = {"peg": 0.0, "box": math.radians(10.0), "bottle": math.radians(10.0)}
 PRE_CONTACT = 0.010  # the pad starts this far behind the contact, m
 RETREAT = 0.03  # lift after the pivot, m
 SUCCESS_DEG = 5.0
@@ -149,15 +150,21 @@ def block_pose(x: float, y: float, yaw: float) -> np.ndarray:
 
 
 
-def pusher_frame(block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def pusher_frame(block: np.ndarray, tilt: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """The grasp frame's orientation (4,) and fingertip (3,) while pushing, block frame.
 
-    Gripper down (z = -z_b), the closed pads' 9 mm side face towards the
-    block, so the hand's 20 cm width runs along the block face and clears its
-    top. The pads' lower edge on that face is the fingertip that sticks to
-    c_mnp: the object's far face turns about it, and at the top the pad tips
-    lie on it. Of the two faces, the one that keeps the grasp frame's x along
-    world +x is used: the other turns joint 7 past its limit (measured).
+    Gripper pointing down and tilted by ``tilt`` (rad, :data:`PUSH_TILT`) towards the block,
+    the closed pads' 9 mm side face towards the block, so the hand's 20 cm
+    width runs along the block face. The pads' lower front edge is the
+    fingertip that sticks to c_mnp: the object's far face turns about it,
+    and at the top it presses on the top face. The tilt keeps the hand
+    behind the far face: straight down, the hand hit the top of the lying
+    box and bottle (6 cm thick) and pushed the fingertip 4 mm off; at 10 deg
+    it settles within 0.3 mm, and 30 deg is past joint 6's limit (measured).
+    The peg keeps 0: its fingertip is 1.6 mm above the table, and a tilted
+    pad's rear edge would be 3 mm lower than its front.
+    Of the two side faces, the one that keeps the grasp frame's x along world
+    +x is used: the other turns joint 7 past its limit (measured).
 
     Returns
     -------
@@ -165,7 +172,8 @@ def pusher_frame(block: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     edge : (3,) the fingertip in the grasp frame
     """
     s = 1.0 if F.pose_matrix(block)[0, 0] > 0 else -1.0  # block x . world x
-    rot = np.array([[s, 0.0, 0.0], [0.0, -s, 0.0], [0.0, 0.0, -1.0]])
+    down = np.array([[s, 0.0, 0.0], [0.0, -s, 0.0], [0.0, 0.0, -1.0]])
+    rot = Rotation.from_euler("y", tilt).as_matrix() @ down
     return Rotation.from_matrix(rot).as_quat(), np.array([-s * PAD_SIZE[0] / 2, 0.0, PAD_TIP])
 
 
@@ -350,7 +358,7 @@ class PivotEnv(NominalTaskEnv):
 
     def _contact_ee(self, block: np.ndarray, contact_b: np.ndarray) -> np.ndarray:
         """Grasp-frame pose (7,) whose fingertip sits at ``contact_b`` (3,, block frame)."""
-        quat, edge = pusher_frame(block)
+        quat, edge = pusher_frame(block, PUSH_TILT[self.context_hat.object])
         return F.compose(block, np.r_[contact_b - Rotation.from_quat(quat).apply(edge), quat])
 
     def _initialize_episode(self, ctx: PivotContext) -> None:
@@ -447,7 +455,7 @@ def nominal_from_plan(plan: PivotPlan, ctx: PivotContext, start: np.ndarray, dt:
     block = ctx.block_pose
     tb = F.pose_matrix(block)
     offset = np.array([0.0, ctx.object_offset, 0.0])
-    quat, edge_ee = pusher_frame(block)
+    quat, edge_ee = pusher_frame(block, PUSH_TILT[ctx.object])
     shift = Rotation.from_quat(quat).apply(edge_ee)
 
     def ee_at(contact_b: np.ndarray) -> np.ndarray:
