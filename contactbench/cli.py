@@ -49,13 +49,20 @@ def registered_env_ids() -> list[str]:
 
 @app.command()
 def envs() -> None:
-    """List the registered environment ids."""
+    """List the registered environment ids with their step limits and summaries."""
+    from contactbench.envs.registry import REGISTRY
+
     ids = registered_env_ids()
     if not ids:
         console.print("No contactbench environments are registered in this version.")
         return
+    table = Table(title="contactbench environments")
+    for col in ("id", "max steps", "task"):
+        table.add_column(col)
     for env_id in ids:
-        console.print(env_id)
+        entry = REGISTRY[env_id]
+        table.add_row(env_id, str(entry.max_episode_steps), entry.summary)
+    console.print(table)
 
 
 @bench_app.command("geometry")

@@ -23,10 +23,26 @@ def test_envs_lists_the_registry():
     res = runner.invoke(app, ["envs"])
     assert res.exit_code == 0
     ids = registered_env_ids()
-    if ids:
-        assert res.stdout.split() == ids
-    else:
-        assert "No contactbench environments" in res.stdout
+    assert ids == ["contactbench/Insert-v0", "contactbench/Pivot-v0"]
+    for env_id in ids:
+        assert env_id in res.stdout
+
+
+def test_bench_commands_reject_unknown_input():
+    res = runner.invoke(app, ["bench", "envs", "--ids", "contactbench/Fly-v0"])
+    assert res.exit_code == 2 and "unknown env ids" in res.output
+    res = runner.invoke(app, ["bench", "nominal", "--perturbations", "huge"])
+    assert res.exit_code == 2 and "perturbations" in res.output
+
+
+def test_bench_nominal_writes_rows(tmp_path):
+    out = tmp_path / "n.json"
+    res = runner.invoke(app, ["bench", "nominal", "--env", "contactbench/Insert-v0", "--seeds",
+                              "1", "--perturbations", "none", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    rows = json.loads(out.read_text())["rows"]
+    assert rows[0]["perturbation"] == "none" and rows[0]["seeds"] == 1
+    assert rows[0]["successes"] + rows[0]["invalid"] <= 1
 
 
 def test_bench_geometry_writes_the_figures(tmp_path):
@@ -50,3 +66,16 @@ def test_bench_geometry_unknown_asset_is_a_clear_error():
     res = runner.invoke(app, ["bench", "geometry", "--no-speed", "--assets", "nosuchthing"])
     assert res.exit_code == 2
     assert "nosuchthing" in res.output and "Traceback" not in res.output
+
+
+def test_bench_envs_json_layout(tmp_path):
+    out = tmp_path / "e.json"
+    res = runner.invoke(app, ["bench", "envs", "--steps", "20", "--ids",
+                              "contactbench/Insert-v0", "--no-reference", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    data = json.loads(out.read_text())
+    assert set(data["envs"]) == {"contactbench/Insert-v0"}
+    row = data["envs"]["contactbench/Insert-v0"]
+    assert row["steps"] == 20 and row["steps_per_s"] > 0
+    assert row["steps_per_s"] >= row["steps_per_s_with_resets"]
+    assert data["reference"] == {}
