@@ -36,8 +36,9 @@ the pushed face, the base, under the object on the table, so the base is
 the end that starts against the block.
 
 The robot's sticking contact c_mnp (eq. 4.5: push-only, inside the cone
-mu_mnp) is one point on the far end face, the top, pushing along its inward
-normal -z. It is the only face a pusher can keep touching all the way:
+mu_mnp) is one point on the far end face, the top, pushing along the
+surface's inward normal there (-z on a flat top). It is the only face a
+pusher can keep touching all the way:
 lying, it faces away from the block, and the push presses the object onto
 the block while the sticking friction (mu_mnp = 1) lifts the far end, which
 is the torque that stands it up; upright, it is the top, and the push holds
@@ -118,22 +119,24 @@ STANDARD_MU_MNP = 1.0
 DEFAULT_CLOUD_RESOLUTION = {"peg": 0.002, "box": 0.006, "bottle": 0.004}
 """Contour spacing per object, m: about 60-100 points (plus the hull corners).
 
-The box's faces are flat, so 6 mm loses nothing against 4 mm and measured
-faster (10 samples: median 6.8 s against 11.5 s, all SUCCESS); the bottle's
-curved shoulders keep 4 mm (6 mm was no faster).
+The box's faces are flat, so 6 mm loses nothing against 4 mm and was
+faster (10 samples with the MVO oracle: median 6.8 s against 11.5 s, all
+SUCCESS); the bottle's curved shoulders keep 4 mm (6 mm was no faster).
 """
 
 DEFAULT_CONTACT_OFFSET = {"peg": 0.8, "box": 0.8, "bottle": 0.4}
 """c_mnp's place on the top face per object (:attr:`PivotProblem.contact_offset`).
 
-Planning alone does not decide it: with the final settings, offset 0 and
-these both planned 30 of 30 samples (seed 0, see :func:`plan_pivot`). These
-are the values the Pivot-v0 environment measured in simulation (a fingertip
-at 0.8 of the bottle's half-depth sits on its sloped shoulder and slid off;
-at 0.4 it is on the cap's top). Offsets that leave the top face fail: at
--0.5 the bottle's point lies on the side of the cap and 0 of 10 planned
-(measured before the corner points of :func:`section_cloud`). A mesh
-object gets 0, the centre.
+These are the values the Pivot-v0 environment chose in simulation (its
+fingertip slid off the bottle at 0.8, which lies on the bottle's shoulder).
+On the peg and the box, 0.8 is 1.6 and 6 mm from the top face's +x edge. On
+the bottle the top face is the nozzle's 10.8 mm flat tip (offsets up to
+0.18); 0.4 is x = 12 mm on the nozzle's cone, whose inward normal is 56 deg
+off the axis, so the push there also lifts the lying bottle directly. For
+planning the choice matters little as long as the point is on the top
+(see :func:`plan_pivot` for the success rates); off it, it fails: at -0.5
+the bottle's point is on the cap's side and 0 of 10 planned (measured with
+an earlier set-up). A mesh object gets 0, the centre.
 """
 
 ACTIVE_FORCE_N = 1e-3
@@ -216,8 +219,7 @@ class _ObjectModel:
     com: np.ndarray  # (3,) object frame
     unit_inertia: np.ndarray  # (3, 3) about the COM per kg
     length: float  # extent along z, m
-    thickness: float  # extent along x of the y = 0 section, m
-    x_range: tuple[float, float]  # of the section
+    x_range: tuple[float, float]  # of the y = 0 section, m
 
 
 @functools.lru_cache(maxsize=16)
@@ -232,7 +234,6 @@ def _model(mesh: trimesh.Trimesh, resolution: float, inset: float) -> _ObjectMod
         cloud=cloud, com=np.asarray(mesh.center_mass, dtype=float),
         unit_inertia=np.asarray(mesh.moment_inertia, dtype=float) / mesh.volume,
         length=float(p[:, 2].max() - p[:, 2].min()),
-        thickness=float(p[:, 0].max() - p[:, 0].min()),
         x_range=(float(p[:, 0].min()), float(p[:, 0].max())))
 
 
@@ -256,9 +257,10 @@ def section_cloud(mesh: trimesh.Trimesh, resolution: float,
     more) is replaced by two points ``corner_inset`` from it along its two
     edges: an exact corner would sit in the block's inner corner at the
     start and the goal, where the SDF's gradient (one cell each side) is the
-    average of the two faces' normals; measured, 5 of 10 pegs and 7 of 10
-    boxes then failed the checker (friction cone or friction power). With
-    the inset equal to the SDF spacing (1 mm) all 20 planned and the real
+    average of the two faces' normals; measured (MVO, 1e-3 tolerances), 5
+    of 10 pegs and 7 of 10 boxes then failed the checker (friction cone or
+    friction power). With the inset equal to the SDF spacing (1 mm) all 20
+    planned and the real
     corner penetrates at most ``corner_inset * sin(45 deg)`` (0.71 mm
     measured; the contour alone let the box's corners in by 2.1 mm). The
     inset must exceed the oracle's duplicate radius d_min / sqrt(2) (0.71
@@ -365,11 +367,11 @@ class PivotProblem:
         :data:`DEFAULT_CLOUD_RESOLUTION` (a mesh object: 4 mm).
     sdf_resolution
         Environment SDF grid spacing, m, and the corner inset of
-        :func:`section_cloud`. 1 mm instead of the 2 mm of the thesis' 2-D
+        :func:`section_cloud` (at least 1 mm). 1 mm instead of the 2 mm of the thesis' 2-D
         tasks: the SDF's gradient is blurred one cell around the block's
-        inner corner, where the object starts and ends; with 2 mm, 5 of 10
-        pegs failed the checker's friction cone, with 1 mm 9 of 10 (before
-        the corner points and tolerances below; now 10 of 10).
+        inner corner, where the object starts and ends; measured on an
+        earlier set-up (MVO, contour cloud alone), 5 of 10 pegs failed the
+        checker's friction cone with 2 mm, 1 of 10 with 1 mm.
     contact_offset
         Where c_mnp sits on the top face: abscissa ``contact_offset *
         thickness / 2`` from the section's centre line, object frame, +1 the
@@ -379,9 +381,9 @@ class PivotProblem:
         1e-5 instead of STOCS-3D's 1e-3: both poses are known exactly
         (:func:`touching_pose`), and a 1 mm box let knot 0's contacts
         wander into the blurred corner cell of the SDF, so the first run
-        failed the cone check more often (peg median 3.3 s with 1e-3, 2.0 s
-        with 1e-5; all 30 samples SUCCESS either way). The goal is then
-        upright within 4e-5 rad.
+        failed the cone check more often and the retry ran (an earlier
+        set-up with MVO: peg median 3.3 s with 1e-3, 2.0 s with 1e-5, 30 of
+        30 SUCCESS either way). The goal is then upright within 4e-5 rad.
     time_limit
         Seconds for :func:`plan_pivot` (all its runs) before TIMEOUT.
     """
@@ -515,7 +517,7 @@ class PivotPlan:
     robot_normal_object : (3,) float64, unit, object frame, pointing into the
         object (the push direction)
     robot_forces : (N, 3) float64, force u_t the robot applies on the object,
-        block frame, N; push-only: robot_forces[t] . R_t n > 0
+        block frame, N; push-only: robot_forces[t] . R_t n >= 0
     env_points : list of N (M_t, 3) float64, object-environment contacts y_t
         (index points carrying more than :data:`ACTIVE_FORCE_N`), block frame
     env_forces : list of N (M_t, 3) float64, the environment's forces z_t on
@@ -585,10 +587,13 @@ def stocs_problem(problem: PivotProblem) -> StocsProblem:
     the top face (see the module docstring).
     """
     p = problem
+    # The corner inset: one SDF cell, but never under the oracle's 1 mm
+    # duplicate radius (see section_cloud).
+    inset = max(float(p.sdf_resolution), sip.OracleConfig().d_min)
     if isinstance(p.object, str):
-        model = _named_model(p.object, p.resolution, float(p.sdf_resolution))
-    else:
-        model = _model(p.mesh, p.resolution, float(p.sdf_resolution))
+        model = _named_model(p.object, p.resolution, inset)
+    else:  # a mesh object is sampled again on every call
+        model = _model(p.mesh, p.resolution, inset)
     reach = max(0.30, math.ceil((model.length + 0.06) / 0.05) * 0.05)
     sdf = environment_sdf(float(p.block_height), float(p.sdf_resolution), reach)
     x0, x1 = model.x_range
@@ -605,42 +610,63 @@ def stocs_problem(problem: PivotProblem) -> StocsProblem:
         friction_edges=2, start_tol=float(p.start_tol), goal_tol=float(p.goal_tol))
 
 
-def default_config(problem: PivotProblem, strict_step: bool = False) -> StocsConfig:
-    """STOCS settings for a pivot: the thesis' TAMVO + SD + TS (Alg. 4.3, n_t = 1,
-    N_s = [1e-2]) and N^max = 20, with one measured deviation.
+def default_config(problem: PivotProblem, attempt: int = 0) -> StocsConfig:
+    """STOCS settings for a pivot: the thesis' defaults but for two measured deviations.
 
-    tau (eq. 4.3 / 4.7e relaxation) runs from 1e-4, STOCS-3D's fixed value,
-    down to 1e-6 instead of :class:`ComplementaritySchedule`'s 1e-2 to 1e-4:
-    at 1e-4 a point 2-4 mm off the block or the table may still carry
-    0.03-0.05 N, and near the block's inner corner, where the SDF's normal
-    swaps from one face to the other, such forces left the friction cone in
-    the checker or the iterate wandered off (10 samples per object, seed 0:
-    26 of 30 SUCCESS with the default schedule, one peg knot 7 cm deep in
-    the table; 30 of 30 with this one).
+    Kept: TAMVO + SD + TS (Alg. 4.3, n_t = 1, N_s = [1e-2]), N^max = 20 and
+    the exchange's other settings. Changed:
 
-    ``strict_step``: ``stable_index_stop=False``, i.e. stop only when all
-    four conditions of section 4.3.2 hold (the retry of :func:`plan_pivot`).
+    - tau (the eq. 4.3 / 4.7e relaxation) runs from 1e-4, STOCS-3D's fixed
+      value, down to 1e-6 instead of :class:`ComplementaritySchedule`'s
+      1e-2 to 1e-4: at 1e-4 a point 2-4 mm off the block or the table may
+      still carry 0.03-0.05 N, and near the block's inner corner, where the
+      SDF's normal swaps from one face to the other, such forces left the
+      friction cone in the checker or the iterate wandered off (10 samples
+      per object, seed 0: 26 of 30 SUCCESS with the default schedule, one
+      peg knot 7 cm deep in the table; 30 of 30 with this one).
+    - penalty floor 10 instead of 1 (mu of eq. 4.9 via eq. 3.6): with 1,
+      the standard peg's line search rejected every step from the second
+      iteration on (alpha = 0.8^20 taken regardless, Alg. 3.1) while the
+      balance residual crept up to 4.5e-3 over 20 iterations; the force
+      and velocity regularisation outweighed violations of that size. A
+      strict retry retraces that path, so it is fixed here; on random
+      samples the floor made no difference (seed 1, 20 per object, single
+      runs: 58 of 60 SUCCESS with 1, 57 with 10).
+
+    ``attempt`` picks the run of :func:`plan_pivot`'s retry: 0 as above; 1
+    also ``stable_index_stop=False`` (stop only when all four conditions of
+    section 4.3.2 hold); 2 that with MVO (Alg. 4.2), another index-set path.
     """
+    if attempt not in (0, 1, 2):
+        raise ValueError(f"attempt must be 0, 1 or 2; got {attempt!r}")
     return StocsConfig(
+        oracle=sip.OracleConfig(kind="mvo") if attempt == 2 else sip.OracleConfig(),
         complementarity=ComplementaritySchedule(tau_0=1e-4, rho=0.1, tau_min=1e-6),
-        exchange=sip.ExchangeConfig(time_limit=float(problem.time_limit),
-                                    stable_index_stop=not strict_step))
+        exchange=sip.ExchangeConfig(time_limit=float(problem.time_limit), penalty_floor=10.0,
+                                    stable_index_stop=attempt == 0))
 
 
 def plan_pivot(problem: PivotProblem, cfg: StocsConfig | None = None,
                ) -> PlanResult[PivotPlan]:
     """Plan the pivot with STOCS (Alg. 4.1) and check it on the full contour.
 
-    With ``cfg=None`` it runs :func:`default_config`, and if that result is
-    not a SUCCESS, once more with ``strict_step=True`` in the time left of
-    ``problem.time_limit``. The first run stops as soon as the index set is
-    stable and conditions 2-4 hold; when its last step was still large, the
-    SDF normals it linearised (eqs. 4.3 / 4.4 at the previous iterate) no
-    longer match the final poses and the checker may find friction outside
-    the cone. Measured on an earlier set-up (box, 20 samples): 15 of 20
-    passed with the first kind of run alone, 20 of 20 with the strict kind
-    alone, whose median was 7.6 s against 6.3 s; so the strict run is the
-    fallback, not the default.
+    With ``cfg=None`` it runs ``default_config(problem, 0)`` and, while the
+    result is not a SUCCESS and ``problem.time_limit`` allows, attempts 1
+    and 2. The first run stops as soon as the index set is stable and
+    conditions 2-4 hold; when its last step was still large, the SDF
+    normals it linearised (eqs. 4.3 / 4.4 at the previous iterate) no longer
+    match the final poses and the checker may find friction just outside
+    the cone (3 of 60 samples, seed 1, by 1e-3 to 3e-3 N); attempt 1, which
+    iterates until the step is small too, planned all three. It is the
+    fallback, not the default, because it is slower (an earlier set-up,
+    box, 20 samples: median 7.6 s against 6.3 s).
+
+    Measured (this machine, one thread, masses and mu_env the standard
+    values times U[0.8, 1.2], :data:`DEFAULT_CONTACT_OFFSET`): seed 0, 10
+    per object, 30 of 30 SUCCESS, all at the first run; median / max time
+    peg 0.9 / 1.5 s, box 2.5 / 7.0 s, bottle 2.1 / 3.1 s. Seed 1, 20 per
+    object: 60 of 60, three after the retry (max 9.5 s). The real section's
+    vertices entered the table or block by at most 0.71 mm at the knots.
 
     Parameters
     ----------
@@ -648,7 +674,7 @@ def plan_pivot(problem: PivotProblem, cfg: StocsConfig | None = None,
         The request; geometry (contour cloud, environment SDF) is cached per
         process, so repeated calls only pay for the optimisation.
     cfg
-        STOCS settings for a single run instead of the two above.
+        STOCS settings for a single run instead of the attempts above.
 
     Returns
     -------
@@ -662,8 +688,7 @@ def plan_pivot(problem: PivotProblem, cfg: StocsConfig | None = None,
     """
     t0 = time.perf_counter()
     sp = stocs_problem(problem)
-    tries = [cfg] if cfg is not None else [default_config(problem),
-                                           default_config(problem, strict_step=True)]
+    tries = [cfg] if cfg is not None else [default_config(problem, i) for i in range(3)]
     diagnostics: list[str] = []
     attempts = 0
     for c in tries:
@@ -708,7 +733,10 @@ def _to_plan(sp: StocsProblem, traj: StocsTrajectory) -> PivotPlan:
 __all__ = [
     "ACTIVE_FORCE_N",
     "BOX_EXTENTS_M",
+    "DEFAULT_CLOUD_RESOLUTION",
+    "DEFAULT_CONTACT_OFFSET",
     "OBJECTS",
+    "PEG_DENSITY",
     "STANDARD_MASS",
     "STANDARD_MU_ENV",
     "STANDARD_MU_MNP",
@@ -719,6 +747,8 @@ __all__ = [
     "environment_sdf",
     "pivot_object_mesh",
     "plan_pivot",
+    "section_cloud",
+    "section_vertices",
     "stocs_problem",
     "touching_pose",
 ]

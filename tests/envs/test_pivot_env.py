@@ -51,7 +51,7 @@ def test_success_and_angle_reward_on_hand_built_states(env):
     goal = env.nominal.goal
     env.world.set_pose(body, goal[:3], goal[3:])
     ev = env._evaluate()
-    assert ev["success"] and ev["tilt_deg"] < 0.1  # the plan's goal tolerance, 1e-3 rad
+    assert ev["success"] and ev["tilt_deg"] < 0.1  # within the plan's goal tolerance
     assert env._task_reward(ev) == pytest.approx(1, abs=1e-5)
     for deg, ok in ((4.0, True), (6.0, False), (90.0, False)):
         tilt = Rotation.from_euler("y", math.radians(deg))
