@@ -40,7 +40,11 @@ from contactbench.planners.result import PlanResult, PlanStatus
 
 BLOCK_SIZE = (0.10, 0.30)  # x (depth behind the face), y (along the face), m
 BLOCK_HEIGHT = 0.08  # PivotProblem's default: taller than every object lying
-BLOCK_CENTRE = np.array([0.0, 0.0])  # world x, y of the block face before Table 7.4's offset
+# The block face sits so that the lying object's far end is FAR_END_X in front
+# of the world origin (0.5 m from the robot base) before Table 7.4's offset:
+# with the face at x = 0 for every object, the 20 cm box's far end came within
+# 0.4 m of the base and the tilted pusher ran joint 6 into its limit (measured).
+FAR_END_X = -0.05
 TABLE_FRICTION = 1.0
 # pybullet multiplies the two bodies' coefficients: pads at 4.0 against an
 # object at 0.5 give 2.0, twice the planner's mu_mnp (a rubber fingertip).
@@ -54,8 +58,10 @@ FINGER_FRICTION = 4.0
 CONTACT_OFFSET = {"peg": 0.8, "box": 0.8, "bottle": 0.4}
 PLAN_MU_MNP = 1.0  # the thesis' finger friction; the pads have margin (FINGER_FRICTION)
 TIME_SCALE = 2.0  # the 1 s STOCS plan is executed over 2 s
-APPROACH_S, HOLD_S, RETREAT_S, SETTLE_S = 0.5, 0.3, 0.4, 0.4
-PUSH_TILT = {"peg": 0.0, "box": math.radians(10.0), "bottle": math.radians(10.0)}
+# Hold 1 s at the plan's end: the real box lags the plan and still leans
+# 6-15 deg when the plan ends; at 0.3 s 1 of 6 stood up, at 1 s 2 of 6.
+APPROACH_S, HOLD_S, RETREAT_S, SETTLE_S = 0.5, 1.0, 0.4, 0.4
+PUSH_TILT = {"peg": 0.0, "box": math.radians(20.0), "bottle": math.radians(10.0)}
 PRE_CONTACT = 0.010  # the pad starts this far behind the contact, m
 RETREAT = 0.03  # lift after the pivot, m
 SUCCESS_DEG = 5.0
@@ -332,7 +338,8 @@ class PivotEnv(NominalTaskEnv):
     def _sample_context(self, rng: np.random.Generator) -> PivotContext:
         d, split = DISTRIBUTIONS, self.split
         name = self.objects[int(rng.integers(len(self.objects)))]
-        xy = BLOCK_CENTRE + draw(d.block_position, split, rng)
+        length = float(np.ptp(object_model(name)[0][:, 2]))
+        xy = np.array([FAR_END_X + length, 0.0]) + draw(d.block_position, split, rng)
         yaw = float(draw(d.block_yaw, split, rng)[0])
         return PivotContext(
             object=name, block_pose=block_pose(xy[0], xy[1], yaw),
