@@ -85,7 +85,6 @@ class EnvState:
 
     episode: int
     sim_state: int
-    nominal_sim_state: int | None
     t: int
     command_pose: np.ndarray
     command_twist: np.ndarray
@@ -368,7 +367,7 @@ class NominalTaskEnv(gym.Env):
     # -- state and rendering ----------------------------------------------------------------
     def get_state(self) -> EnvState:
         """Snapshot of the simulation and the episode bookkeeping (same env only)."""
-        return EnvState(self._episode, self.world.save(), None, self._t,
+        return EnvState(self._episode, self.world.save(), self._t,
                         self.command_pose.copy(), self._command_twist.copy(),
                         self._last_control.copy(), self._state_extras())
 

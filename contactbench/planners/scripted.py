@@ -75,6 +75,12 @@ class Phase(Enum):
     DONE = "done"
 
 
+def min_jerk(s: float) -> float:
+    """Minimum-jerk progress h(s) = 10 s^3 - 15 s^4 + 6 s^5 for s clipped to [0, 1]."""
+    s = min(max(s, 0.0), 1.0)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
 def _pose_matrix(p: np.ndarray) -> np.ndarray:
     t = np.eye(4)
     t[:3, :3] = Rotation.from_quat(p[3:]).as_matrix()
@@ -161,8 +167,7 @@ class ScriptedInsertion:
         self._k = 0
 
     def _waypoint(self, s: float) -> np.ndarray:
-        s = min(max(s, 0.0), 1.0)
-        h = 10 * s**3 - 15 * s**4 + 6 * s**5
+        h = min_jerk(s)
         pos = self.start[:3] + h * (self.pre_insert[:3] - self.start[:3])
         return np.r_[pos, self._slerp([h]).as_quat()[0]]
 
@@ -220,4 +225,4 @@ class ScriptedInsertion:
         return None
 
 
-__all__ = ["InsertionScript", "Phase", "ScriptedInsertion", "pre_insertion_pose"]
+__all__ = ["InsertionScript", "Phase", "ScriptedInsertion", "min_jerk", "pre_insertion_pose"]

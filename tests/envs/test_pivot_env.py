@@ -110,3 +110,15 @@ def test_open_loop_pivots_and_a_wrong_block_fails(env):
 def test_bad_objects_raise():
     with pytest.raises(ValueError, match="objects"):
         PivotEnv(objects=("mug",))
+
+
+def test_a_provided_nominal_is_not_reported_as_planned():
+    from contactbench.envs.tasks.pivot import hold_nominal
+
+    def hold(env_, ctx_hat, rng):
+        return hold_nominal(env_.initial_command, ctx_hat, env_.dt, env_.fcfg.contact_points)
+
+    e = PivotEnv(perturbation="none", objects=("peg",), nominal=hold)
+    _, info = e.reset(seed=0)
+    assert info["nominal_status"] == "provided" and info["nominal_length"] == 1
+    e.close()

@@ -15,7 +15,6 @@ physics step.
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 import re
 from dataclasses import dataclass
@@ -203,11 +202,6 @@ class Panda:
                              computeForwardKinematics=1, physicsClientId=self.cid)
         return np.array((*ls[6], *ls[7]), dtype=np.float64)
 
-    def link_pose(self, link: int) -> np.ndarray:
-        ls = pb.getLinkState(self.body, link, computeForwardKinematics=1,
-                             physicsClientId=self.cid)
-        return np.array((*ls[4], *ls[5]), dtype=np.float64)
-
     def ik(self, pose: np.ndarray, rest: np.ndarray | None = None, *,
            iterations: int = 200, tol: float = 1e-6) -> np.ndarray:
         """Arm joint positions (7,) placing the grasp frame at ``pose`` (7,).
@@ -246,11 +240,6 @@ class Panda:
     def finger_positions(self) -> list[float]:
         return [pb.getJointState(self.body, j, physicsClientId=self.cid)[0]
                 for j in FINGER_JOINTS]
-
-    def _pose_error(self, target: np.ndarray) -> float:
-        ee = self.ee_pose()
-        dq = abs(float(np.dot(ee[3:], target[3:])))
-        return max(float(np.linalg.norm(ee[:3] - target[:3])), 2 * math.acos(min(1.0, dq)))
 
     # -- control -------------------------------------------------------------------------
     def set_target(self, pose: np.ndarray, twist: np.ndarray | None = None) -> None:

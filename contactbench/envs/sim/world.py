@@ -174,7 +174,7 @@ class World:
         vis = pb.createVisualShapeArray(
             types, radii=radii, halfExtents=half, lengths=lengths, visualFramePositions=pos,
             visualFrameOrientations=quat, rgbaColors=[list(rgba)] * len(shapes),
-            physicsClientId=self.client) if len(shapes) <= 16 else -1
+            physicsClientId=self.client) if len(shapes) <= 16 else -1  # pybullet segfaults above 16
         return self._create(mass, col, vis, position, quaternion, inertia_shift)
 
     def _create(self, mass, col, vis, position, quaternion, inertia_shift) -> int:

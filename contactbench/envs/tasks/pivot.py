@@ -36,7 +36,8 @@ from contactbench.planners.pivot import (
     plan_pivot,
     stocs_problem,
 )
-from contactbench.planners.result import PlanResult, PlanStatus
+from contactbench.planners.result import PlanResult
+from contactbench.planners.scripted import min_jerk
 
 BLOCK_SIZE = (0.10, 0.30)  # x (depth behind the face), y (along the face), m
 BLOCK_HEIGHT = 0.08  # PivotProblem's default: taller than every object lying
@@ -268,11 +269,6 @@ class PivotScene:
         self.robot.hold(3)
 
 
-def _min_jerk(s: float) -> float:
-    s = min(max(s, 0.0), 1.0)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5
-
-
 class PivotEnv(NominalTaskEnv):
     """Pivot a lying object upright against a static block.
 
@@ -369,6 +365,7 @@ class PivotEnv(NominalTaskEnv):
         return F.compose(block, np.r_[contact_b - Rotation.from_quat(quat).apply(edge), quat])
 
     def _initialize_episode(self, ctx: PivotContext) -> None:
+        self.plan_result = None  # set by plan_nominal when it plans online
         # The robot starts behind the contact it believes in (the observed context).
         hat = self.context_hat
         contact = start_geometry(hat.object)[2]
@@ -397,8 +394,9 @@ class PivotEnv(NominalTaskEnv):
         cos = float(np.clip(tm[:3, 2] @ self.block_axis, -1.0, 1.0))
         angle = math.degrees(math.acos(cos))
         return {"success": angle <= SUCCESS_DEG, "tilt_deg": angle, "angle_reward": cos,
-                "nominal_status": self.plan_result.status.value
-                if hasattr(self, "plan_result") else PlanStatus.SUCCESS.value}
+                # Not the planner's word when a provider gave the nominal.
+                "nominal_status": "provided" if self.plan_result is None
+                else self.plan_result.status.value}
 
     def _task_reward(self, ev: dict[str, Any]) -> float:
         return ev["angle_reward"]
@@ -475,7 +473,7 @@ def nominal_from_plan(plan: PivotPlan, ctx: PivotContext, start: np.ndarray, dt:
     states = [_State(start, np.zeros(3), first.pose, 0, False)]
     n_app = round(APPROACH_S / dt)
     for k in range(n_app):
-        s = _min_jerk((k + 1) / n_app)
+        s = min_jerk((k + 1) / n_app)
         ee = start.copy()
         ee[:3] = start[:3] + s * (contact0[:3] - start[:3])
         states.append(_State(ee, s * f0, first.pose, 0, k == n_app - 1))
@@ -489,7 +487,7 @@ def nominal_from_plan(plan: PivotPlan, ctx: PivotContext, start: np.ndarray, dt:
     states += [_State(top, f1, last.pose, last_knot, True)] * round(HOLD_S / dt)
     n_ret = round(RETREAT_S / dt)
     for k in range(n_ret + round(SETTLE_S / dt)):
-        s = _min_jerk((k + 1) / n_ret)
+        s = min_jerk((k + 1) / n_ret)
         ee = top.copy()
         ee[:3] += s * RETREAT * tb[:3, 2]
         states.append(_State(ee, (1 - s) * f1, last.pose, last_knot, False))
