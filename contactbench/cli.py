@@ -244,6 +244,57 @@ def bench_nominal(
         console.print(f"wrote {json_path}")
 
 
+# -- eval ----------------------------------------------------------------------------------
+
+
+@app.command("eval")
+def eval_cmd(
+    env_id: Annotated[str, typer.Option("--env", help="Env id, e.g. contactbench/Insert-v0.")],
+    policy: Annotated[str, typer.Option(
+        help="'open-loop' or a policy-package directory (e.g. from `contactbench train`).")]
+    = "open-loop",
+    split: Annotated[str, typer.Option(help="train (in-distribution) or test (OOD).")]
+    = "train",
+    perturbation: Annotated[str, typer.Option(help="none, narrow or wide (Table 7.5).")]
+    = "narrow",
+    episodes: Annotated[int, typer.Option(min=1, help="Episodes to run.")] = 20,
+    seed: Annotated[int, typer.Option(min=0, help="Seed the episode seeds derive from.")] = 0,
+    out: Annotated[Path | None, typer.Option(help="Write the results JSON here.")] = None,
+) -> None:
+    """Score a policy on an env and print the scorecard (results JSON with --out)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    from contactbench.envs.context import PERTURBATIONS, SPLITS
+    from contactbench.evaluation import episode_seeds, evaluate
+    from contactbench.policies import load_policy
+    from contactbench.scorecard import scorecard
+
+    _env_ids(env_id)
+    if split not in SPLITS:
+        _fail(f"--split must be one of {SPLITS}; got {split!r}")
+    if perturbation not in PERTURBATIONS:
+        _fail(f"--perturbation must be one of {PERTURBATIONS}; got {perturbation!r}")
+    try:
+        pol = load_policy(policy)
+    except ValueError as exc:
+        _fail(str(exc))
+    seeds = episode_seeds(seed, episodes)
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[ok]} ok"), console=console, transient=True) as bar:
+        task = bar.add_task(f"eval {env_id}", total=episodes, ok=0)
+        ok = 0
+
+        def step(r) -> None:
+            nonlocal ok
+            ok += int(r.success)
+            bar.update(task, advance=1, ok=ok)
+
+        doc = evaluate(env_id, pol, split=split, perturbation=perturbation, seeds=seeds,
+                       seed=seed, progress=step)
+    console.print(scorecard(doc))
+    _write_json(out, doc)
+
+
 # -- reproduce: thesis tables ----------------------------------------------------------------
 
 reproduce_app = typer.Typer(help="Re-run the thesis' tables beside the thesis' numbers.",

@@ -393,7 +393,11 @@ class PivotEnv(NominalTaskEnv):
         tm = F.pose_matrix(self._manipuland_pose())
         cos = float(np.clip(tm[:3, 2] @ self.block_axis, -1.0, 1.0))
         angle = math.degrees(math.acos(cos))
+        sc = self.scene
+        pen = max(self.world.contacts(sc.body, sc.table).penetration,
+                  self.world.contacts(sc.body, sc.block).penetration)
         return {"success": angle <= SUCCESS_DEG, "tilt_deg": angle, "angle_reward": cos,
+                "penetration_m": pen,
                 # Not the planner's word when a provider gave the nominal.
                 "nominal_status": "provided" if self.plan_result is None
                 else self.plan_result.status.value}

@@ -1,0 +1,252 @@
+"""Score a :class:`~contactbench.policies.Policy` on an env: ``contactbench eval``.
+
+The results file is the unit every later layer trusts: leaderboard
+submissions, the reproduce tables and the demo scorecard all read it. Its
+JSON Schema is ``contactbench/schemas/results.schema.json``
+(:func:`validate_results`). Everything in it is a function of the env id,
+the policy, the split, the perturbation and the seeds, except the
+``timing`` block, so the same seed gives the same file apart from timings.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import platform
+import subprocess
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from importlib import metadata, resources
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import contactbench
+from contactbench.envs.context import PERTURBATIONS, SPLITS, check_choice
+from contactbench.envs.registry import REGISTRY
+from contactbench.policies.base import Policy
+
+SCHEMA_VERSION = 1
+VERSIONED_PACKAGES = ("contactbench", "numpy", "pybullet", "gymnasium", "torch", "rsl-rl-lib")
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """One evaluated episode.
+
+    ``invalid`` marks an episode the interpenetration guard of REFERENCE.md
+    drops (deepest penetration above 1 mm); it is left out of the success
+    rate, as the guard says, but kept in the file.
+    """
+
+    seed: int
+    success: bool
+    ret: float
+    steps: int
+    max_penetration_m: float
+    invalid: bool
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["return"] = d.pop("ret")
+        return d
+
+
+def episode_seeds(seed: int, episodes: int) -> list[int]:
+    """The ``episodes`` env seeds that ``--seed seed`` stands for (distinct, 31-bit)."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1; got {episodes}")
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0; got {seed}")
+    state = np.random.SeedSequence(seed).generate_state(episodes, dtype=np.uint64)
+    return [int(s % (2**31 - 1)) for s in state]
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """95% Wilson score interval of a binomial proportion (sane at 0 and n)."""
+    if n == 0:
+        return (float("nan"), float("nan"))
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def run_episode(env: gym.Env, policy: Policy, seed: int) -> EpisodeResult:
+    """Roll ``policy`` out for one episode from ``env.reset(seed=seed)``."""
+    obs, info = env.reset(seed=seed)
+    policy.reset()
+    ret, steps, pen, invalid = 0.0, 0, float(info.get("penetration_m", 0.0)), False
+    while True:
+        action = np.asarray(policy.act(obs), dtype=np.float32)
+        obs, reward, term, trunc, info = env.step(action)
+        ret += float(reward)
+        steps += 1
+        pen = max(pen, float(info.get("penetration_m", 0.0)))
+        invalid = invalid or bool(info.get("invalid_episode", False))
+        if term or trunc:
+            break
+    return EpisodeResult(int(seed), bool(info["success"]) and not invalid, ret, steps, pen,
+                         invalid)
+
+
+def make_env(env_id: str, policy: Policy, split: str, perturbation: str,
+             env_kwargs: dict[str, Any] | None = None) -> gym.Env:
+    """The env ``policy`` expects: its observation preset and action mode."""
+    if env_id not in REGISTRY:
+        raise ValueError(f"unknown env id {env_id!r}; registered: {sorted(REGISTRY)} "
+                         "(`contactbench envs` lists them)")
+    check_choice("split", split, SPLITS)
+    check_choice("perturbation", perturbation, PERTURBATIONS)
+    return gym.make(env_id, split=split, perturbation=perturbation,
+                    obs_features=policy.obs_features, action_mode=policy.action_mode,
+                    **(env_kwargs or {}))
+
+
+def summarize(episodes: Sequence[EpisodeResult]) -> dict[str, Any]:
+    """``{success_rate, ci95, episodes, valid_episodes, invalid_episodes, mean_return}``."""
+    valid = [e for e in episodes if not e.invalid]
+    k = sum(e.success for e in valid)
+    n = len(valid)
+    lo, hi = wilson_interval(k, n)
+    return {"success_rate": k / n if n else None, "ci95": [lo, hi] if n else None,
+            "episodes": len(episodes), "valid_episodes": n,
+            "invalid_episodes": len(episodes) - n,
+            "mean_return": float(np.mean([e.ret for e in episodes])) if episodes else None}
+
+
+def package_versions() -> dict[str, str | None]:
+    out: dict[str, str | None] = {}
+    for name in VERSIONED_PACKAGES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    out["python"] = platform.python_version()
+    return out
+
+
+def git_commit() -> str | None:
+    """The commit of the contactbench checkout, or None when it is not one."""
+    root = Path(contactbench.__file__).resolve().parent.parent
+    try:
+        res = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return res.stdout.strip() if res.returncode == 0 else None
+
+
+def env_spec(env_id: str, env: gym.Env) -> dict[str, Any]:
+    spec = env.spec
+    kwargs = {k: (v if isinstance(v, (str, int, float, bool, type(None), list, tuple)) else repr(v))
+              for k, v in (spec.kwargs if spec else {}).items()}
+    return {"id": env_id, "entry_point": str(spec.entry_point) if spec else None,
+            "max_episode_steps": spec.max_episode_steps if spec else None, "kwargs": kwargs}
+
+
+def evaluate(env_id: str, policy: Policy, *, split: str = "train", perturbation: str = "narrow",
+             seeds: Sequence[int], env_kwargs: dict[str, Any] | None = None,
+             seed: int | None = None,
+             progress: Callable[[EpisodeResult], None] | None = None) -> dict[str, Any]:
+    """Evaluate ``policy`` on one episode per seed and return the results document.
+
+    Parameters
+    ----------
+    env_id
+        A registered id, e.g. ``"contactbench/Insert-v0"``.
+    policy
+        Any :class:`~contactbench.policies.Policy`.
+    split, perturbation
+        Table 7.4 context distribution and Table 7.5 sensing error.
+    seeds
+        Env seeds, one episode each (see :func:`episode_seeds`).
+    seed
+        The ``--seed`` the seeds came from, recorded when given.
+
+    Returns
+    -------
+    dict
+        Valid under ``results.schema.json``.
+    """
+    if not seeds:
+        raise ValueError("pass at least one seed")
+    t0 = time.perf_counter()
+    env = make_env(env_id, policy, split, perturbation, env_kwargs)
+    try:
+        spec = env_spec(env_id, env)
+        results = []
+        for s in seeds:
+            r = run_episode(env, policy, int(s))
+            results.append(r)
+            if progress is not None:
+                progress(r)
+    finally:
+        env.close()
+    wall = time.perf_counter() - t0
+    steps = sum(r.steps for r in results)
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "env_id": env_id,
+        "env_spec": spec,
+        "policy": {"name": str(policy.name), "obs_features": policy.obs_features,
+                   "action_mode": policy.action_mode},
+        "split": split,
+        "perturbation": perturbation,
+        "seed": seed,
+        "episodes": [r.to_json() for r in results],
+        "summary": summarize(results),
+        "versions": package_versions(),
+        "git_commit": git_commit(),
+        "timing": {"wall_s": wall, "env_steps": steps,
+                   "steps_per_s": steps / wall if wall > 0 else None},
+    }
+
+
+def results_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of a results file."""
+    text = resources.files("contactbench").joinpath("schemas/results.schema.json").read_text()
+    return json.loads(text)
+
+
+def validate_results(doc: Any) -> None:
+    """Raise ``ValueError`` naming the first problem when ``doc`` is not a valid results file."""
+    import jsonschema
+
+    validator = jsonschema.Draft202012Validator(results_schema())
+    errors = sorted(validator.iter_errors(doc), key=lambda e: list(e.absolute_path))
+    if errors:
+        e = errors[0]
+        where = "/".join(str(p) for p in e.absolute_path) or "<root>"
+        raise ValueError(f"not a contactbench results file: at {where}: {e.message}")
+    summary = summarize([EpisodeResult(int(x["seed"]), bool(x["success"]), float(x["return"]),
+                                       int(x["steps"]), float(x["max_penetration_m"]),
+                                       bool(x["invalid"])) for x in doc["episodes"]])
+    if doc["summary"]["success_rate"] != summary["success_rate"] or \
+            doc["summary"]["episodes"] != summary["episodes"]:
+        raise ValueError("not a contactbench results file: summary does not match its episodes "
+                         f"(episodes give success_rate {summary['success_rate']})")
+
+
+def strip_timing(doc: dict[str, Any]) -> dict[str, Any]:
+    """``doc`` without its run-dependent ``timing`` block (for comparisons)."""
+    return {k: v for k, v in doc.items() if k != "timing"}
+
+
+__all__ = [
+    "SCHEMA_VERSION",
+    "EpisodeResult",
+    "episode_seeds",
+    "evaluate",
+    "make_env",
+    "results_schema",
+    "run_episode",
+    "strip_timing",
+    "summarize",
+    "validate_results",
+    "wilson_interval",
+]
