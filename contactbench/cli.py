@@ -295,6 +295,63 @@ def eval_cmd(
     _write_json(out, doc)
 
 
+@app.command("train")
+def train_cmd(
+    env_id: Annotated[str, typer.Option("--env", help="Env id, e.g. contactbench/Insert-v0.")],
+    method: Annotated[str, typer.Option(
+        help="rl, rrl, pcip, pcip-np, pcip-nc or pcip-nw (thesis Table 7.3).")],
+    budget: Annotated[str, typer.Option(help="cpu-small or full (or smoke, for tests).")]
+    = "cpu-small",
+    seed: Annotated[int, typer.Option(min=0, help="Training seed.")] = 0,
+    out: Annotated[Path | None, typer.Option(
+        help="Run directory (default runs/<env>/<method>-<budget>-s<seed>); rerun to resume.")]
+    = None,
+    perturbation: Annotated[str, typer.Option(help="Training perturbation (Table 7.5).")]
+    = "narrow",
+) -> None:
+    """Train a baseline with PPO; writes checkpoints, config.json, curve.csv and curve.png."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from contactbench.policies.ppo import Trainer, make_config
+
+    _env_ids(env_id)
+    try:
+        cfg = make_config(env_id, method, budget, seed, perturbation=perturbation)
+    except ValueError as exc:
+        _fail(str(exc))
+    out = out or Path("runs") / env_id.split("/")[-1] / f"{method}-{budget}-s{seed}"
+    try:
+        trainer = Trainer(cfg, out)
+    except ValueError as exc:
+        _fail(str(exc))
+    done = len(trainer.checkpoints()) and int(trainer.checkpoints()[-1].stem.split("_")[1])
+    if done:
+        console.print(f"resuming {out} from iteration {done}")
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("{task.fields[stats]}"), TimeElapsedColumn(), TimeRemainingColumn(),
+                  console=console) as bar:
+        task = bar.add_task(f"{method} {env_id}", total=cfg.budget.iterations,
+                            completed=done or 0, stats="")
+
+        def step(row) -> None:
+            rate = row["success_rate"]
+            bar.update(task, completed=row["iteration"], stats=(
+                f"success {'-' if rate is None else f'{100 * rate:.0f}%'}  "
+                f"reward {row['mean_reward']:.2f}"))
+
+        trainer.progress = step
+        row = trainer.run()
+    console.print(f"trained {row.get('env_steps', 0)} env steps in {row.get('wall_s', 0):.0f} s; "
+                  f"wrote {out}/ (policy.json, config.json, curve.csv, curve.png)")
+
+
 # -- reproduce: thesis tables ----------------------------------------------------------------
 
 reproduce_app = typer.Typer(help="Re-run the thesis' tables beside the thesis' numbers.",

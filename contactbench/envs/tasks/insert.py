@@ -34,6 +34,7 @@ START_HEIGHT = 0.010  # peg tip above the socket top before the Table 7.4 offset
 FINGER_INSET = 0.0022  # joint opening minus the gap between the finger pads (measured)
 GRIP_FORCE = 40.0  # N per finger: 40 N of friction grip on a 0.1 kg peg
 SUCCESS_TOLERANCE = 1e-3
+CURRICULUM_LOW = -0.01  # REFERENCE.md: offsets in [-0.01, depth_max]
 SDF_POINTS = 1000
 SDF_EPS = 1e-4  # m, keeps -log(mean sdf) finite once the peg is home (r <= 9.2)
 PENETRATION_GUARD = 1e-3
@@ -333,7 +334,19 @@ class InsertEnv(NominalTaskEnv):
                              f"{geometries!r}")
         self.geometries = geoms
         self.script = script or InsertionScript()
+        self.curriculum_depth: float | None = None
         super().__init__(**kwargs)
+
+    def set_curriculum_depth(self, depth_max: float | None) -> None:
+        """Training only: start later episodes up to ``depth_max`` m inside the hole.
+
+        ``None`` (the default, and what evaluation uses) turns the curriculum
+        off. See :class:`contactbench.policies.ppo.InsertCurriculum`.
+        """
+        if depth_max is not None and not np.isfinite(depth_max):
+            raise ValueError(f"depth_max must be a finite number of metres or None; got "
+                             f"{depth_max!r}")
+        self.curriculum_depth = None if depth_max is None else float(depth_max)
 
     # -- hooks ----------------------------------------------------------------------------
     def _load_scene(self) -> None:
@@ -357,6 +370,14 @@ class InsertEnv(NominalTaskEnv):
         offset = draw(dist.peg_position, split, rng) + np.array(
             [0.0, 0.0, d.hole_height_m + START_HEIGHT])
         peg_start = F.pose(offset, draw(dist.peg_rotation, split, rng))
+        if self.curriculum_depth is not None:
+            # Section 7.4.2's curriculum: a downward offset drawn from
+            # U[-0.01, depth_max]; a positive one starts the peg that deep in
+            # the hole, on its axis (a lateral offset would start it in the wall).
+            depth = float(rng.uniform(CURRICULUM_LOW, max(self.curriculum_depth,
+                                                          CURRICULUM_LOW)))
+            if depth > 0:
+                peg_start = F.pose((0.0, 0.0, d.hole_height_m - depth), (0.0, 0.0, 0.0))
         return InsertContext(
             geometry=geometry, socket_pose=socket,
             socket_friction=SOCKET_FRICTION * float(draw(dist.socket_friction, split, rng)[0]),
