@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test lint bench clean test-lerobot
 
 install: $(STAMP)
 
@@ -25,6 +25,16 @@ test: install
 
 bench: install
 	$(BIN)/contactbench bench geometry --json benchmarks/results/geometry.json
+
+# LeRobot pins torch < 2.11, so it gets its own venv (under the ignored build/), without
+# constraints.txt (which pins the main venv's torch); the test skips where lerobot is absent.
+LEROBOT_VENV := build/venv-lerobot
+test-lerobot:
+	test -x $(LEROBOT_VENV)/bin/python || $(PY) -m venv $(LEROBOT_VENV)
+	$(LEROBOT_VENV)/bin/pip install -q --upgrade pip
+	$(LEROBOT_VENV)/bin/pip install -q "lerobot==0.4.4" pytest -e .
+	OMP_NUM_THREADS=1 $(LEROBOT_VENV)/bin/python -m pytest -q -p no:cacheprovider \
+		tests/datasets/test_ds_lerobot.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

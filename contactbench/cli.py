@@ -16,6 +16,15 @@ app = typer.Typer(help="contactbench: contact-rich manipulation benchmark.",
                   no_args_is_help=True, add_completion=False)
 bench_app = typer.Typer(help="Speed and quality benchmarks.", no_args_is_help=True)
 app.add_typer(bench_app, name="bench")
+
+
+def _register_subapps() -> None:
+    from contactbench.datasets.cli import dataset_app
+
+    app.add_typer(dataset_app, name="dataset")
+
+
+_register_subapps()
 # Tables stay readable when piped (rich falls back to 80 columns otherwise).
 console = Console(width=None if Console().is_terminal else 120)
 
@@ -473,3 +482,60 @@ def reproduce_stocs_oracles(
 
 if __name__ == "__main__":
     app()
+
+
+@reproduce_app.command("pcip")
+def reproduce_pcip(
+    budget: Annotated[str, typer.Option(help="cpu-small or full (smoke: a quick check).")]
+    = "cpu-small",
+    out: Annotated[Path, typer.Option(help="Runs, evaluations, JSON and figures go here.")]
+    = Path("reproduce-pcip"),
+    envs: Annotated[str | None, typer.Option(
+        help="Comma-separated env ids (default: Insert-v0 and Pivot-v0).")] = None,
+    methods: Annotated[str | None, typer.Option(
+        help="Comma-separated methods (default: open-loop and all six learned).")] = None,
+    seeds: Annotated[str, typer.Option(help="Comma-separated training seeds.")] = "0,1,2",
+    episodes: Annotated[int | None, typer.Option(
+        min=1, help="Episodes per condition (default: 30 cpu-small, 100 full).")] = None,
+    reps: Annotated[int, typer.Option(min=100, help="Bootstrap resamples (rliable).")] = 50_000,
+) -> None:
+    """Figs. 7.7 / 7.8: train, evaluate ID/OOD x none/narrow/wide, IQM with 95% CIs."""
+    from contactbench.reproduce import pcip
+
+    try:
+        seed_list = [int(s) for s in seeds.split(",") if s.strip()]
+    except ValueError:
+        _fail(f"--seeds must be comma-separated integers; got {seeds!r}")
+    env_list = [e.strip() for e in envs.split(",")] if envs else list(pcip.ENVS)
+    method_list = [m.strip() for m in methods.split(",")] if methods else list(pcip.ALL_METHODS)
+    with console.status("reproduce pcip") as status:
+        try:
+            rows = pcip.run(budget, out, envs=env_list, methods=method_list, seeds=seed_list,
+                            episodes=episodes, progress=lambda msg: status.update(msg))
+        except ValueError as exc:
+            _fail(str(exc))
+    agg = pcip.aggregate(rows, reps=reps)
+    conds = [pcip.condition_label(s, p) for _, s, p in pcip.CONDITIONS]
+    for env, per_method in agg.items():
+        table = Table(title=f"Figs. 7.7 / 7.8, {env}, budget {budget}: success IQM "
+                            "[95% stratified-bootstrap CI] over training seeds")
+        table.add_column("method")
+        for c in conds:
+            table.add_column(c, justify="right")
+        for m, cells in per_method.items():
+            table.add_row(m, *[f"{100 * cells[c]['iqm']:.0f}% [{100 * cells[c]['lo']:.0f}, "
+                               f"{100 * cells[c]['hi']:.0f}]" if c in cells else "" for c in conds])
+        console.print(table)
+    checks = Table(title="The thesis' findings (it gives the figures as bar charts only)")
+    for col in ("env", "thesis says", "here"):
+        checks.add_column(col)
+    for f in pcip.findings(agg):
+        holds = {True: "[green]holds[/green]", False: "[red]does not hold[/red]",
+                 None: "not run"}[f["holds"]]
+        checks.add_row(f["env"], f["claim"], holds)
+    console.print(checks)
+    paths = pcip.plot(agg, out)
+    _write_json(out / "pcip.json", {"budget": budget, "rows": rows, "aggregate": agg,
+                                    "findings": pcip.findings(agg)})
+    for p in paths:
+        console.print(f"wrote {p}")

@@ -150,7 +150,13 @@ class NominalTaskEnv(gym.Env):
         ``"residual"``: the action twist is added to the nominal one;
         ``"absolute"``: the action is the whole twist (the RL baseline).
     nominal
-        ``"online"``: plan at reset with the task's planner; or a callable
+        ``"online"``: plan at reset with the task's planner; ``"bank:PATH"``
+        or ``"bank:NAME"``: draw it from a nominal bank (a folder from
+        ``contactbench dataset generate``, or a named bank such as
+        ``"bank:default"``, generated on first use into
+        ``$CONTACTBENCH_HOME``), the same nominal and rng stream as
+        ``"online"`` for the same seed, ``ValueError`` for a reset the bank
+        does not hold (:mod:`contactbench.datasets.bank`); or a callable
         ``(env, context_hat, rng) -> NominalTrajectory``.
     render_mode
         ``None`` or ``"rgb_array"``.
@@ -173,9 +179,13 @@ class NominalTaskEnv(gym.Env):
         self.action_mode = check_choice("action_mode", action_mode, ACTION_MODES)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
+        if isinstance(nominal, str) and nominal.startswith("bank:"):
+            from contactbench.datasets.bank import BankProvider  # datasets imports envs
+
+            nominal = BankProvider(nominal)
         if not (nominal == "online" or callable(nominal)):
-            raise ValueError("nominal must be 'online' or a callable (env, context_hat, rng) -> "
-                             f"NominalTrajectory; got {nominal!r}")
+            raise ValueError("nominal must be 'online', 'bank:PATH', 'bank:NAME' or a callable "
+                             f"(env, context_hat, rng) -> NominalTrajectory; got {nominal!r}")
         self.render_mode = render_mode
         self.nominal_source = nominal
         self.feature_keys = resolve_features(obs_features)
