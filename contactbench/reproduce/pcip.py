@@ -1,0 +1,235 @@
+"""Thesis Figs. 7.7 and 7.8 (PCIP), re-run: ``contactbench reproduce pcip``.
+
+The protocol (section 7.4.4): every method of Table 7.3 plus open loop,
+trained with three seeds on the train contexts under the narrow
+perturbation, then scored
+
+- Fig. 7.7: in distribution (train contexts) and out of distribution (test
+  contexts), narrow perturbation;
+- Fig. 7.8: train contexts under no, narrow and wide perturbation.
+
+Across training seeds each cell is aggregated with the interquartile mean
+and a 95% stratified-bootstrap interval (rliable). The thesis gives these
+figures only as bar charts, with no numbers in its text, so the table
+prints the thesis' stated findings beside the measured cells and says
+whether each holds.
+
+Every training run and every evaluation is a file under ``out``; a rerun
+skips what exists, so an interrupted reproduction resumes.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contactbench.envs.registry import REGISTRY
+from contactbench.evaluation import episode_seeds, evaluate
+from contactbench.policies import OpenLoopPolicy, load_policy
+from contactbench.policies.ppo import METHODS, Trainer, make_config
+
+ENVS = ("contactbench/Insert-v0", "contactbench/Pivot-v0")
+ALL_METHODS = ("open-loop", *METHODS)
+# (figure, split, perturbation)
+CONDITIONS: tuple[tuple[str, str, str], ...] = (
+    ("7.7", "train", "narrow"), ("7.7", "test", "narrow"),
+    ("7.8", "train", "none"), ("7.8", "train", "narrow"), ("7.8", "train", "wide"),
+)
+EPISODES = {"smoke": 1, "cpu-small": 30, "full": 100}
+EVAL_SEED_BASE = 10_000  # evaluation seeds never overlap the training seeds
+
+
+
+@dataclass(frozen=True)
+class Cell:
+    env_id: str
+    method: str
+    seed: int
+    split: str
+    perturbation: str
+
+    def name(self) -> str:
+        env = self.env_id.split("/")[-1]
+        return f"{env}/{self.method}/s{self.seed}/{self.split}-{self.perturbation}.json"
+
+
+def _env_kwargs(env_id: str, budget: str) -> dict[str, Any]:
+    return dict(REGISTRY[env_id].smoke_kwargs) if budget == "smoke" else {}
+
+
+def run(budget: str, out: Path, *, envs: Sequence[str] = ENVS,
+        methods: Sequence[str] = ALL_METHODS, seeds: Sequence[int] = (0, 1, 2),
+        episodes: int | None = None,
+        progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Train what is missing, evaluate every cell, return one row per cell.
+
+    Raises
+    ------
+    ValueError
+        For an unknown env, method or budget (nothing is run).
+    """
+    bad = [m for m in methods if m not in ALL_METHODS]
+    if bad:
+        raise ValueError(f"methods must come from {ALL_METHODS}; got {bad}")
+    bad = [e for e in envs if e not in ENVS]
+    if bad:
+        raise ValueError(f"envs must come from {ENVS}; got {bad}")
+    if budget not in EPISODES:
+        raise ValueError(f"budget must be one of {tuple(EPISODES)}; got {budget!r}")
+    n_eps = episodes or EPISODES[budget]
+    rows = []
+    for env_id in envs:
+        kw = _env_kwargs(env_id, budget)
+        for method in methods:
+            for seed in (seeds if method != "open-loop" else seeds[:1]):
+                policy = _policy(env_id, method, budget, seed, out, kw, progress)
+                for fig, split, pert in CONDITIONS:
+                    cell = Cell(env_id, method, seed, split, pert)
+                    rows.append(_evaluate(cell, fig, policy, out, kw, n_eps, progress))
+    return rows
+
+
+def _policy(env_id, method, budget, seed, out, kw, progress):
+    if method == "open-loop":
+        return OpenLoopPolicy()
+    run_dir = out / "runs" / env_id.split("/")[-1] / f"{method}-{budget}-s{seed}"
+    trainer = Trainer(make_config(env_id, method, budget, seed, env_kwargs=kw), run_dir)
+    done = trainer.checkpoints()
+    if not done or int(done[-1].stem.split("_")[1]) < trainer.cfg.budget.iterations:
+        if progress is not None:
+            progress(f"train {method} {env_id} seed {seed}")
+        trainer.run()
+    return load_policy(run_dir)
+
+
+def _evaluate(cell: Cell, fig: str, policy, out: Path, kw, n_eps, progress) -> dict[str, Any]:
+    path = out / "eval" / cell.name()
+    if path.exists():
+        doc = json.loads(path.read_text())
+    else:
+        if progress is not None:
+            progress(f"eval {cell.method} {cell.env_id} s{cell.seed} {cell.split}/"
+                     f"{cell.perturbation}")
+        # The same contexts for every method and training seed of a condition.
+        doc = evaluate(cell.env_id, policy, split=cell.split, perturbation=cell.perturbation,
+                       seeds=episode_seeds(EVAL_SEED_BASE, n_eps), env_kwargs=kw)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(doc))
+        tmp.replace(path)
+    return {"env_id": cell.env_id, "method": cell.method, "seed": cell.seed, "figure": fig,
+            "split": cell.split, "perturbation": cell.perturbation,
+            "success_rate": doc["summary"]["success_rate"],
+            "episodes": doc["summary"]["episodes"]}
+
+
+def condition_label(split: str, perturbation: str) -> str:
+    return f"{'ID' if split == 'train' else 'OOD'} {perturbation}"
+
+
+def aggregate(rows: Sequence[dict[str, Any]], reps: int = 50_000, seed: int = 0
+              ) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
+    """IQM and 95% stratified-bootstrap CI per env, method and condition (rliable).
+
+    Returns ``{env: {method: {condition: {"iqm", "lo", "hi", "runs"}}}}``.
+    """
+    from rliable import library as rly
+    from rliable import metrics
+
+    out: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
+    conds = sorted({(r["split"], r["perturbation"]) for r in rows})
+    for env_id in sorted({r["env_id"] for r in rows}):
+        out[env_id] = {}
+        for method in [m for m in ALL_METHODS if any(r["method"] == m for r in rows)]:
+            sel = [r for r in rows if r["env_id"] == env_id and r["method"] == method]
+            seeds = sorted({r["seed"] for r in sel})
+            table = np.full((len(seeds), len(conds)), np.nan)
+            for r in sel:
+                table[seeds.index(r["seed"]), conds.index((r["split"], r["perturbation"]))] = \
+                    r["success_rate"] if r["success_rate"] is not None else np.nan
+            cols = [j for j in range(len(conds)) if not np.isnan(table[:, j]).any()]
+            if not cols:
+                continue
+            scores = {method: table[:, cols]}
+            point, ci = rly.get_interval_estimates(
+                scores, lambda x: np.array([metrics.aggregate_iqm(x[:, j])
+                                            for j in range(x.shape[1])]), reps=reps,
+                random_state=np.random.RandomState(seed))  # rliable takes a RandomState
+            out[env_id][method] = {
+                condition_label(*conds[j]): {"iqm": float(point[method][i]),
+                                             "lo": float(ci[method][0, i]),
+                                             "hi": float(ci[method][1, i]),
+                                             "runs": len(seeds)}
+                for i, j in enumerate(cols)}
+    return out
+
+
+def findings(agg: dict[str, dict[str, dict[str, dict[str, float]]]]) -> list[dict[str, Any]]:
+    """Section 7.4.6's claims, checked on the IQMs (None where a cell is missing)."""
+    def iqm(env, method, cond):
+        return agg.get(env, {}).get(method, {}).get(cond, {}).get("iqm")
+
+    def gt(env, a, b, conds):
+        vals = [(iqm(env, a, c), iqm(env, b, c)) for c in conds]
+        if any(x is None or y is None for x, y in vals):
+            return None
+        return all(x > y for x, y in vals)
+
+    out = []
+    for env in agg:
+        short = env.split("/")[-1]
+        for a, b, conds, claim in (
+            ("pcip", "rrl", ("ID narrow", "OOD narrow"), "PCIP > RRL, ID and OOD (Fig. 7.7)"),
+            ("rrl", "rl", ("ID narrow", "OOD narrow"), "RRL > RL, ID and OOD (Fig. 7.7)"),
+            ("pcip", "open-loop", ("ID none", "ID narrow", "ID wide"),
+             "PCIP > open loop at every perturbation (Fig. 7.8)"),
+            ("pcip", "pcip-nc", ("ID narrow", "OOD narrow"), "PCIP > PCIP(NC) (Fig. 7.7)"),
+        ):
+            out.append({"env": short, "claim": claim, "holds": gt(env, a, b, conds)})
+    return out
+
+
+def plot(agg, out: Path) -> list[Path]:
+    """One PNG per env and figure: IQM bars with their 95% CIs, by method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for env, methods in agg.items():
+        for fig_id, conds in (("7.7", ("ID narrow", "OOD narrow")),
+                              ("7.8", ("ID none", "ID narrow", "ID wide"))):
+            names = [m for m in methods if any(c in methods[m] for c in conds)]
+            if not names:
+                continue
+            fig, ax = plt.subplots(figsize=(1.2 + 1.1 * len(names), 3.2))
+            width = 0.8 / len(conds)
+            for k, c in enumerate(conds):
+                xs, ys, lo, hi = [], [], [], []
+                for i, m in enumerate(names):
+                    if c in methods[m]:
+                        v = methods[m][c]
+                        xs.append(i + (k - (len(conds) - 1) / 2) * width)
+                        ys.append(v["iqm"])
+                        lo.append(v["iqm"] - v["lo"])
+                        hi.append(v["hi"] - v["iqm"])
+                ax.bar(xs, ys, width, yerr=[lo, hi], capsize=3, label=c)
+            ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
+            ax.set(ylim=(0, 1.05), ylabel="success (IQM, 95% CI)",
+                   title=f"Fig. {fig_id}: {env.split('/')[-1]}")
+            ax.legend(fontsize=7)
+            fig.tight_layout()
+            path = out / f"fig{fig_id.replace('.', '_')}_{env.split('/')[-1]}.png"
+            fig.savefig(path, dpi=110)
+            plt.close(fig)
+            paths.append(path)
+    return paths
+
+
+__all__ = ["ALL_METHODS", "CONDITIONS", "ENVS", "aggregate", "findings", "plot", "run"]
