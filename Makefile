@@ -16,8 +16,10 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/pip install -q -c constraints.txt -e ".[dev]"
 	touch $(STAMP)
 
+# The main job: score the open-loop baseline on Insert-v0 and print the scorecard.
 demo: install
-	$(BIN)/contactbench bench geometry
+	OMP_NUM_THREADS=1 $(BIN)/contactbench eval --env contactbench/Insert-v0 --policy open-loop \
+		--episodes 20 --out build/demo-results.json
 
 test: install
 	$(BIN)/ruff check contactbench tests benchmarks

@@ -42,6 +42,7 @@ from contactbench.datasets.reader import Dataset, DatasetError, load
 from contactbench.datasets.schema import canonical_json, context_key, to_jsonable
 from contactbench.envs.nominal import NominalTrajectory
 from contactbench.envs.registry import REGISTRY
+from contactbench.paths import home
 
 PREFIX = "bank:"
 NAMED_BANK_EPISODES = 100
@@ -51,10 +52,6 @@ BANK_KWARGS = ("geometries", "objects")
 _NAME = re.compile(r"^(?P<task>[a-z0-9_]+)-v(?P<version>\d+)-(?P<split>train|test)-"
                    r"(?P<perturbation>none|narrow|wide)$")
 
-
-def home() -> Path:
-    """``$CONTACTBENCH_HOME``, default ``~/.cache/contactbench``."""
-    return Path(os.environ.get("CONTACTBENCH_HOME") or Path.home() / ".cache" / "contactbench")
 
 
 def is_bank(nominal: Any) -> bool:

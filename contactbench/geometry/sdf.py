@@ -18,15 +18,14 @@ import trimesh
 
 from contactbench.geometry import _kernels
 from contactbench.geometry.mesh import as_watertight, mesh_hash
+from contactbench.paths import home
 
 SDF_FORMAT_VERSION = 1
 
 
 def default_cache_dir() -> Path:
-    """``$CONTACTBENCH_CACHE/sdf`` or ``~/.cache/contactbench/sdf``."""
-    root = os.environ.get("CONTACTBENCH_CACHE")
-    base = Path(root) if root else Path.home() / ".cache" / "contactbench"
-    return base / "sdf"
+    """``<contactbench.paths.home()>/sdf``."""
+    return home() / "sdf"
 
 
 def check_points(points: np.ndarray, name: str = "points") -> np.ndarray:

@@ -73,6 +73,13 @@ class PPOConfig:
     capped at 0.1 (5 mm/s, 0.05 rad/s), and the actor's output layer starts
     near zero (``small_init``) so a residual policy starts at the open loop,
     as residual RL usually does.
+
+    ``normalize_reward`` divides rewards by the running standard deviation
+    of the discounted return (as gymnasium's ``NormalizeReward``). rsl-rl
+    does not normalise values, unlike rl_games which IndustReal-style
+    training uses; without it the first cpu-small RRL run on Insert had
+    value losses of 358 to 1e7 (median 8e4) and ended at 0/30 successes
+    against the open loop's 47% (``benchmarks/results/pcip_cpu_small.json``).
     """
 
     actor_hidden: tuple[int, ...] = (512, 256, 128)
@@ -94,6 +101,7 @@ class PPOConfig:
     small_init: float = 0.01
     max_grad_norm: float = 1.0
     desired_kl: float = 0.01
+    normalize_reward: bool = True
 
     @classmethod
     def for_env(cls, env_id: str) -> PPOConfig:
@@ -213,6 +221,40 @@ def make_config(env_id: str, method: str, budget: str, seed: int, *,
     return TrainConfig(env_id, method, b, int(seed), PPOConfig.for_env(env_id),
                        perturbation=perturbation, env_kwargs=dict(env_kwargs or {}),
                        curriculum=curriculum, horizon_override=horizon)
+
+
+@dataclass
+class ReturnNormalizer:
+    """Scale rewards by the running std of each env's discounted return."""
+
+    gamma: float
+    num_envs: int
+    count: float = 1e-4
+    mean: float = 0.0
+    var: float = 1.0
+    returns: np.ndarray | None = None
+
+    def __call__(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
+        if self.returns is None:
+            self.returns = np.zeros(self.num_envs)
+        self.returns = self.returns * self.gamma + rewards
+        batch_mean, batch_var, n = float(self.returns.mean()), float(self.returns.var()), \
+            len(self.returns)
+        delta, total = batch_mean - self.mean, self.count + n
+        self.mean += delta * n / total
+        self.var = (self.var * self.count + batch_var * n
+                    + delta**2 * self.count * n / total) / total
+        self.count = total
+        self.returns = np.where(dones, 0.0, self.returns)
+        return rewards / math.sqrt(self.var + 1e-8)
+
+    def state(self) -> dict[str, Any]:
+        return {"count": self.count, "mean": self.mean, "var": self.var,
+                "returns": None if self.returns is None else self.returns.tolist()}
+
+    def load(self, d: dict[str, Any]) -> None:
+        self.count, self.mean, self.var = d["count"], d["mean"], d["var"]
+        self.returns = None if d["returns"] is None else np.asarray(d["returns"])
 
 
 class SimAwarePPO(PPO):
@@ -358,11 +400,14 @@ class Trainer:
                           learning_rate=ppo.learning_rate, max_grad_norm=ppo.max_grad_norm,
                           desired_kl=ppo.desired_kl, schedule="adaptive")
         start, depth, wall0 = 0, (cfg.curriculum.start if cfg.curriculum else None), 0.0
+        norm = ReturnNormalizer(ppo.gamma, n) if ppo.normalize_reward else None
         ckpts = self.checkpoints()
         if ckpts:
             state = torch.load(ckpts[-1], map_location="cpu", weights_only=False)
             alg.load(state["alg"], None, strict=True)
             start, depth, wall0 = state["iteration"], state["curriculum_depth"], state["wall_s"]
+            if norm is not None and state.get("reward_norm"):
+                norm.load(state["reward_norm"])
             torch.set_rng_state(state["torch_rng"])
             # Resumed episodes restart at the checkpoint with seeds drawn from it.
             obs = _obs_td(vec.reset(seed=cfg.seed + 7919 * start)[0], n)
@@ -382,7 +427,8 @@ class Trainer:
                     dones = np.logical_or(term, trunc)
                     obs = _obs_td(obs_np, n)
                     extras = {"time_outs": torch.as_tensor(trunc & ~term, dtype=torch.float32)}
-                    alg.process_env_step(obs, torch.as_tensor(rew, dtype=torch.float32),
+                    scaled = norm(np.asarray(rew, np.float64), dones) if norm else rew
+                    alg.process_env_step(obs, torch.as_tensor(scaled, dtype=torch.float32),
                                          torch.as_tensor(dones, dtype=torch.uint8), extras)
                     drop[t] = torch.as_tensor(_drop_flags(infos, dones, n))
                     ends.extend(_episode_ends(infos, dones))
@@ -404,15 +450,17 @@ class Trainer:
             self._append_curve(row)
             last = it + 1 == cfg.budget.iterations
             if last or (it + 1) % cfg.budget.checkpoint_every == 0:
-                self._save(alg, it + 1, depth, row["wall_s"])
+                self._save(alg, it + 1, depth, row["wall_s"], norm)
             if self.progress is not None:
                 self.progress(row)
         self.plot()
         return row
 
-    def _save(self, alg: PPO, iteration: int, depth: float | None, wall: float) -> None:
+    def _save(self, alg: PPO, iteration: int, depth: float | None, wall: float,
+              norm: ReturnNormalizer | None) -> None:
         state = {"alg": alg.save(), "iteration": iteration, "curriculum_depth": depth,
-                 "wall_s": wall, "torch_rng": torch.get_rng_state()}
+                 "wall_s": wall, "torch_rng": torch.get_rng_state(),
+                 "reward_norm": norm.state() if norm else None}
         tmp = self.out / f".model_{iteration}.pt.tmp"
         torch.save(state, tmp)
         tmp.replace(self.out / f"model_{iteration}.pt")
@@ -541,6 +589,7 @@ __all__ = [
     "InsertCurriculum",
     "Method",
     "PPOConfig",
+    "ReturnNormalizer",
     "SimAwarePPO",
     "TrainConfig",
     "TrainedPolicy",

@@ -53,7 +53,7 @@ runner = CliRunner()
 def _private_cache(tmp_path_factory):
     # SDFs built here (once per module) rather than read from ~/.cache.
     with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CONTACTBENCH_CACHE", str(tmp_path_factory.mktemp("sdf_cache")))
+        mp.setenv("CONTACTBENCH_HOME", str(tmp_path_factory.mktemp("sdf_cache")))
         yield
 
 

@@ -24,6 +24,7 @@ import numpy as np
 import pybullet as pb
 
 from contactbench.envs.sim.world import World
+from contactbench.paths import home
 
 ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
 FINGER_JOINTS = (9, 10)
@@ -69,9 +70,7 @@ def panda_urdf(data_path: str) -> str:
         text = re.sub(pattern, lambda m, s=sign: m.group(1) + _pad_collision(s), text,
                       count=1, flags=re.S)
     digest = hashlib.sha1(text.encode()).hexdigest()[:12]
-    root = os.environ.get("CONTACTBENCH_CACHE")
-    base = Path(root) if root else Path.home() / ".cache" / "contactbench"
-    out = base / "urdf" / f"panda_pads_{digest}.urdf"
+    out = home() / "urdf" / f"panda_pads_{digest}.urdf"
     if not out.exists():
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = out.with_suffix(f".{os.getpid()}.tmp")
