@@ -10,6 +10,7 @@ the reward sum of section 7.4.3, state snapshots and rendering.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
@@ -376,10 +377,17 @@ class NominalTaskEnv(gym.Env):
 
     # -- state and rendering ----------------------------------------------------------------
     def get_state(self) -> EnvState:
-        """Snapshot of the simulation and the episode bookkeeping (same env only)."""
-        return EnvState(self._episode, self.world.save(), self._t,
-                        self.command_pose.copy(), self._command_twist.copy(),
-                        self._last_control.copy(), self._state_extras())
+        """Snapshot of the simulation and the episode bookkeeping (same env only).
+
+        The pybullet snapshot is freed when the returned state is garbage
+        collected, so saving a state every step does not grow the client.
+        """
+        sim = self.world.save()
+        state = EnvState(self._episode, sim, self._t, self.command_pose.copy(),
+                         self._command_twist.copy(), self._last_control.copy(),
+                         self._state_extras())
+        weakref.finalize(state, self.world.discard_quietly, sim)
+        return state
 
     def set_state(self, state: EnvState) -> None:
         """Restore a :meth:`get_state` snapshot of this env's current episode, bit exact."""

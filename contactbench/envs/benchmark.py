@@ -115,22 +115,15 @@ def open_loop(env_id: str, seeds: Sequence[int], perturbation: str, split: str =
     Episodes the interpenetration guard marks invalid are left out of the
     success rate, as REFERENCE.md's guard says.
     """
-    env = gym.make(env_id, perturbation=perturbation, split=split, obs_features="rl",
-                   **kwargs)
-    zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-    successes = invalid = 0
-    for s in seeds:
-        env.reset(seed=int(s))
-        while True:
-            _, _, term, trunc, info = env.step(zero)
-            if term or trunc:
-                break
-        invalid += int(info.get("invalid_episode", False))
-        successes += int(info["success"] and not info.get("invalid_episode", False))
-        if progress is not None:
-            progress()
-    env.close()
-    return OpenLoopRow(env_id, split, perturbation, len(seeds), successes, invalid)
+    from contactbench.evaluation import evaluate
+    from contactbench.policies import OpenLoopPolicy
+
+    doc = evaluate(env_id, OpenLoopPolicy(), split=split, perturbation=perturbation,
+                   seeds=[int(s) for s in seeds], env_kwargs=kwargs,
+                   progress=(lambda _: progress()) if progress is not None else None)
+    eps = doc["episodes"]
+    return OpenLoopRow(env_id, split, perturbation, len(eps), sum(e["success"] for e in eps),
+                       sum(e["invalid"] for e in eps))
 
 
 __all__ = ["REFERENCE_ID", "OpenLoopRow", "Throughput", "measure", "open_loop", "throughput"]

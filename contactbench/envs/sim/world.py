@@ -270,6 +270,11 @@ class World:
     def discard(self, state_id: int) -> None:
         pb.removeState(state_id, physicsClientId=self.client)
 
+    def discard_quietly(self, state_id: int) -> None:
+        """:meth:`discard`, doing nothing once the client is closed (for finalizers)."""
+        if self.client is not None and pb.isConnected(physicsClientId=self.client):
+            pb.removeState(state_id, physicsClientId=self.client)
+
     def render(self, width: int, height: int, target: Sequence[float],
                distance: float = 0.6, yaw: float = 50.0, pitch: float = -35.0) -> np.ndarray:
         """(height, width, 3) uint8 RGB through TinyRenderer (CPU, headless)."""
