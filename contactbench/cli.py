@@ -20,8 +20,10 @@ app.add_typer(bench_app, name="bench")
 
 def _register_subapps() -> None:
     from contactbench.datasets.cli import dataset_app
+    from contactbench.leaderboard.cli import leaderboard_app
 
     app.add_typer(dataset_app, name="dataset")
+    app.add_typer(leaderboard_app, name="leaderboard")
 
 
 _register_subapps()

@@ -32,6 +32,7 @@ from contactbench.envs.registry import REGISTRY
 from contactbench.evaluation import episode_seeds, evaluate
 from contactbench.policies import OpenLoopPolicy, load_policy
 from contactbench.policies.ppo import METHODS, Trainer, make_config
+from contactbench.stats import interval_estimates, iqm_per_task
 
 ENVS = ("contactbench/Insert-v0", "contactbench/Pivot-v0")
 ALL_METHODS = ("open-loop", *METHODS)
@@ -138,9 +139,6 @@ def aggregate(rows: Sequence[dict[str, Any]], reps: int = 50_000, seed: int = 0
 
     Returns ``{env: {method: {condition: {"iqm", "lo", "hi", "runs"}}}}``.
     """
-    from rliable import library as rly
-    from rliable import metrics
-
     out: dict[str, dict[str, dict[str, dict[str, float]]]] = {}
     conds = sorted({(r["split"], r["perturbation"]) for r in rows})
     for env_id in sorted({r["env_id"] for r in rows}):
@@ -155,11 +153,8 @@ def aggregate(rows: Sequence[dict[str, Any]], reps: int = 50_000, seed: int = 0
             cols = [j for j in range(len(conds)) if not np.isnan(table[:, j]).any()]
             if not cols:
                 continue
-            scores = {method: table[:, cols]}
-            point, ci = rly.get_interval_estimates(
-                scores, lambda x: np.array([metrics.aggregate_iqm(x[:, j])
-                                            for j in range(x.shape[1])]), reps=reps,
-                random_state=np.random.RandomState(seed))  # rliable takes a RandomState
+            pt, ci = interval_estimates(table[:, cols], iqm_per_task, reps=reps, seed=seed)
+            point, ci = {method: pt}, {method: ci}
             out[env_id][method] = {
                 condition_label(*conds[j]): {"iqm": float(point[method][i]),
                                              "lo": float(ci[method][0, i]),

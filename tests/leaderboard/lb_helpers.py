@@ -1,0 +1,139 @@
+"""Helpers of the leaderboard tests: synthetic results files, policy packages, a live server.
+
+Results files are built by hand (valid under the results schema, on the
+protocol's development seeds) so that only the verified-evaluation tests
+spend time simulating.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from contactbench.evaluation import EpisodeResult, summarize
+from contactbench.leaderboard.protocol import SMOKE, Protocol
+
+INSERT = "contactbench/Insert-v0"
+PIVOT = "contactbench/Pivot-v0"
+
+
+def make_doc(env_id: str, split: str, perturbation: str, successes: Sequence[bool],
+             protocol: Protocol = SMOKE, *, policy_name: str = "synthetic",
+             seeds: Sequence[int] | None = None, invalid: Sequence[bool] | None = None,
+             env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """A results document as `contactbench eval` writes it, with chosen outcomes."""
+    env = protocol.env(env_id)
+    seeds = list(seeds if seeds is not None else env.dev_seeds())
+    assert len(seeds) == len(successes), "one outcome per development seed"
+    invalid = list(invalid or [False] * len(seeds))
+    eps = [EpisodeResult(s, bool(ok) and not bad, 10.0 * ok, 300, 1e-4, bool(bad))
+           for s, ok, bad in zip(seeds, successes, invalid, strict=True)]
+    kwargs = {k: list(v) if isinstance(v, tuple) else v
+              for k, v in (env.env_kwargs if env_kwargs is None else env_kwargs).items()}
+    return {
+        "schema_version": 1, "env_id": env_id,
+        "env_spec": {"id": env_id, "entry_point": "x:y", "max_episode_steps": 300,
+                     "kwargs": {"split": split, "perturbation": perturbation,
+                                "obs_features": "rl", "action_mode": "residual", **kwargs}},
+        "policy": {"name": policy_name, "obs_features": "rl", "action_mode": "residual"},
+        "split": split, "perturbation": perturbation, "seed": env.dev_seed,
+        "episodes": [e.to_json() for e in eps], "summary": summarize(eps),
+        "versions": {"contactbench": "0.1.0"}, "git_commit": None,
+        "timing": {"wall_s": 1.0},
+    }
+
+
+def make_docs(env_id: str, rates: Sequence[float], protocol: Protocol = SMOKE,
+              **kw: Any) -> list[dict[str, Any]]:
+    """One doc per protocol condition, each with round(rate * n) successes first."""
+    n = protocol.env(env_id).episodes_per_condition
+    docs = []
+    for c, rate in zip(protocol.conditions, rates, strict=True):
+        k = round(rate * n)
+        docs.append(make_doc(env_id, c.split, c.perturbation, [True] * k + [False] * (n - k),
+                             protocol, **kw))
+    return docs
+
+
+def make_payload(method: str, rates: Sequence[float], env_id: str = INSERT,
+                 protocol: Protocol = SMOKE, **kw: Any) -> dict[str, Any]:
+    """A self-reported submission payload for one training seed."""
+    return {"method": method, "url": "https://example.org/code",
+            "protocol_version": protocol.version, "training_seed": 0,
+            "results": make_docs(env_id, rates, protocol, **kw)}
+
+
+POLICIES = {
+    "zero": """
+        import numpy as np
+        class P:
+            name = "zero"; obs_features = "rl"; action_mode = "residual"
+            def reset(self): pass
+            def act(self, obs): return np.zeros(6)
+        def make(directory): return P()
+    """,
+    "crash_in_act": """
+        class P:
+            name = "crash"; obs_features = "rl"; action_mode = "residual"
+            def reset(self): pass
+            def act(self, obs): raise RuntimeError("<b>boom</b> in act")
+        def make(directory): return P()
+    """,
+    "crash_at_load": """
+        import os
+        os.abort()
+    """,
+    "hang": """
+        import time
+        class P:
+            name = "hang"; obs_features = "rl"; action_mode = "residual"
+            def reset(self): pass
+            def act(self, obs):
+                while True:
+                    time.sleep(0.5)
+        def make(directory): return P()
+    """,
+    "eat_memory": """
+        import numpy as np
+        class P:
+            name = "hog"; obs_features = "rl"; action_mode = "residual"
+            def reset(self): pass
+            def act(self, obs):
+                hog = np.ones((8 << 30,), dtype=np.uint8)   # 8 GiB, touched
+                return hog[:6].astype(float)
+        def make(directory): return P()
+    """,
+}
+
+
+class LiveServer:
+    """A uvicorn server in a thread of the test process, on a free port."""
+
+    def __init__(self, app) -> None:
+        import uvicorn
+
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.url = f"http://127.0.0.1:{self.sock.getsockname()[1]}"
+        self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
+        self.thread = threading.Thread(target=self.server.run,
+                                       kwargs={"sockets": [self.sock]}, daemon=True)
+
+    def __enter__(self) -> LiveServer:
+        self.thread.start()
+        deadline = time.monotonic() + 20
+        while not self.server.started:
+            if time.monotonic() > deadline or not self.thread.is_alive():
+                raise RuntimeError("the test server did not start")
+            time.sleep(0.05)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout=10)
+        self.sock.close()
+
+
