@@ -163,6 +163,10 @@ class NominalTaskEnv(gym.Env):
         ``None`` or ``"rgb_array"``.
     physics
         Simulation rates.
+    reward_weights
+        Override the task's Table 7.2 weights (a :class:`RewardWeights` or a
+        mapping with ``control``, ``track``, ``d_track``); ``None`` keeps the
+        thesis' values, which is what every reported score uses.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -174,7 +178,8 @@ class NominalTaskEnv(gym.Env):
                  obs_features: str | Sequence[str] = "pcip", action_mode: str = "residual",
                  nominal: Any = "online", render_mode: str | None = None,
                  physics: PhysicsConfig | None = None,
-                 feature_config: FeatureConfig | None = None) -> None:
+                 feature_config: FeatureConfig | None = None,
+                 reward_weights: RewardWeights | dict | None = None) -> None:
         self.split = check_choice("split", split, SPLITS)
         self.perturbation = check_choice("perturbation", perturbation, PERTURBATIONS)
         self.action_mode = check_choice("action_mode", action_mode, ACTION_MODES)
@@ -187,6 +192,17 @@ class NominalTaskEnv(gym.Env):
         if not (nominal == "online" or callable(nominal)):
             raise ValueError("nominal must be 'online', 'bank:PATH', 'bank:NAME' or a callable "
                              f"(env, context_hat, rng) -> NominalTrajectory; got {nominal!r}")
+        if reward_weights is not None:
+            if isinstance(reward_weights, dict):
+                try:
+                    reward_weights = RewardWeights(**reward_weights)
+                except TypeError:
+                    raise ValueError("reward_weights must have exactly the keys control, track, "
+                                     f"d_track; got {sorted(reward_weights)}") from None
+            if not isinstance(reward_weights, RewardWeights):
+                raise ValueError("reward_weights must be a RewardWeights, a mapping or None; "
+                                 f"got {type(reward_weights).__name__}")
+            self.reward_weights = reward_weights
         self.render_mode = render_mode
         self.nominal_source = nominal
         self.feature_keys = resolve_features(obs_features)
