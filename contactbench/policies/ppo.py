@@ -70,7 +70,8 @@ class PPOConfig:
     residual, Insert narrow, 12 episodes (``benchmarks/results/
     insert_residual_noise.json``): std 0 -> 8/12 inserted, 0.05 -> 3/12,
     0.1 -> 2/12, 0.2 and 0.3 -> 0/12. So exploration starts at 0.05 and is
-    capped at 0.1 (5 mm/s, 0.05 rad/s), and the actor's output layer starts
+    capped at 0.1 (5 mm/s, 0.05 rad/s) by default, and at 0.01 / 0.02 for
+    Insert (:meth:`for_env`, measured there); the actor's output layer starts
     near zero (``small_init``) so a residual policy starts at the open loop,
     as residual RL usually does.
 
@@ -106,7 +107,12 @@ class PPOConfig:
     @classmethod
     def for_env(cls, env_id: str) -> PPOConfig:
         # Table 7.6: Pivot uses no entropy bonus.
-        return cls(entropy_coef=0.0) if "Pivot" in env_id else cls()
+        if "Pivot" in env_id:
+            return cls(entropy_coef=0.0)
+        # Insert: at std 0.05 -> 0.1 the first 25 iterations of cpu-small RRL
+        # inserted 1 of 20 training episodes; at 0.01 -> 0.02, 11 of 20 (the
+        # open loop's rate). Measured 2026-12-14, runs in BENCHMARKS.md.
+        return cls(init_std=0.01, max_std=0.02)
 
 
 @dataclass(frozen=True)
