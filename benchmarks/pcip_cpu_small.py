@@ -53,6 +53,7 @@ def main() -> None:
     ap.add_argument("--runs", type=Path, required=True)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--extra", default="", help="Comma-separated extra run names.")
+    ap.add_argument("--markdown", action="store_true", help="Print a markdown table.")
     args = ap.parse_args()
     rows = collect(args.runs, tuple(x for x in args.extra.split(",") if x))
     for r in rows:
@@ -60,6 +61,15 @@ def main() -> None:
         print(f"{r['env']:24s} {r['method']:22s} {r['successes']:3d}/{r['episodes']:<3d} "
               f"[{100 * lo:3.0f}, {100 * hi:3.0f}]  train {r.get('train_wall_s', 0):6.0f} s  "
               f"{r.get('env_steps', 0):6d} steps")
+    if args.markdown:
+        print("| env | method | success (narrow, ID) | 95% CI | training wall s | env steps |")
+        print("|---|---|---:|---|---:|---:|")
+        for r in rows:
+            lo, hi = r["ci95"]
+            wall = f"{r['train_wall_s']:.0f}" if "train_wall_s" in r else "-"
+            steps = f"{r['env_steps']:,}" if "env_steps" in r else "-"
+            print(f"| {r['env'].split('/')[1]} | {r['method']} | {r['successes']}/{r['episodes']} "
+                  f"| [{100 * lo:.0f}%, {100 * hi:.0f}%] | {wall} | {steps} |")
     if args.json:
         args.json.write_text(json.dumps({"rows": rows}, indent=2))
 
