@@ -342,14 +342,14 @@ def train_cmd(
         trainer = Trainer(cfg, out)
     except ValueError as exc:
         _fail(str(exc))
-    done = len(trainer.checkpoints()) and int(trainer.checkpoints()[-1].stem.split("_")[1])
+    done = trainer.done_iterations
     if done:
         console.print(f"resuming {out} from iteration {done}")
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[stats]}"), TimeElapsedColumn(), TimeRemainingColumn(),
                   console=console) as bar:
         task = bar.add_task(f"{method} {env_id}", total=cfg.budget.iterations,
-                            completed=done or 0, stats="")
+                            completed=done, stats="")
 
         def step(row) -> None:
             rate = row["success_rate"]

@@ -16,4 +16,11 @@ def home() -> Path:
     return Path(root) if root else Path.home() / ".cache" / "contactbench"
 
 
-__all__ = ["home"]
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so no reader ever sees a partial file."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
+__all__ = ["atomic_write_text", "home"]

@@ -29,12 +29,14 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from gymnasium.wrappers.utils import RunningMeanStd
 from rsl_rl.algorithms import PPO
 from rsl_rl.models import MLPModel
 from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
 from contactbench.envs.registry import REGISTRY
+from contactbench.paths import atomic_write_text
 from contactbench.policies.base import MANIFEST
 from contactbench.policies.networks import PCIPActor, PointNetConfig
 
@@ -137,9 +139,6 @@ class Budget:
     checkpoint_every: int
     description: str
 
-    def env_steps(self, horizon: int) -> int:
-        return self.num_envs * self.iterations * horizon
-
 
 BUDGETS: Mapping[str, Budget] = {
     b.name: b for b in (
@@ -229,38 +228,31 @@ def make_config(env_id: str, method: str, budget: str, seed: int, *,
                        curriculum=curriculum, horizon_override=horizon)
 
 
-@dataclass
 class ReturnNormalizer:
-    """Scale rewards by the running std of each env's discounted return."""
+    """Scale rewards by the running std of each env's discounted return.
 
-    gamma: float
-    num_envs: int
-    count: float = 1e-4
-    mean: float = 0.0
-    var: float = 1.0
-    returns: np.ndarray | None = None
+    gymnasium's ``NormalizeReward`` rule, on its ``RunningMeanStd``, kept
+    here (not as a wrapper) so its state is checkpointed with the run.
+    """
+
+    def __init__(self, gamma: float, num_envs: int) -> None:
+        self.gamma = gamma
+        self.rms = RunningMeanStd(shape=())
+        self.returns = np.zeros(num_envs)
 
     def __call__(self, rewards: np.ndarray, dones: np.ndarray) -> np.ndarray:
-        if self.returns is None:
-            self.returns = np.zeros(self.num_envs)
         self.returns = self.returns * self.gamma + rewards
-        batch_mean, batch_var, n = float(self.returns.mean()), float(self.returns.var()), \
-            len(self.returns)
-        delta, total = batch_mean - self.mean, self.count + n
-        self.mean += delta * n / total
-        self.var = (self.var * self.count + batch_var * n
-                    + delta**2 * self.count * n / total) / total
-        self.count = total
+        self.rms.update(self.returns)
         self.returns = np.where(dones, 0.0, self.returns)
-        return rewards / math.sqrt(self.var + 1e-8)
+        return rewards / math.sqrt(float(self.rms.var) + 1e-8)
 
     def state(self) -> dict[str, Any]:
-        return {"count": self.count, "mean": self.mean, "var": self.var,
-                "returns": None if self.returns is None else self.returns.tolist()}
+        return {"count": float(self.rms.count), "mean": float(self.rms.mean),
+                "var": float(self.rms.var), "returns": self.returns.tolist()}
 
     def load(self, d: dict[str, Any]) -> None:
-        self.count, self.mean, self.var = d["count"], d["mean"], d["var"]
-        self.returns = None if d["returns"] is None else np.asarray(d["returns"])
+        self.rms.count, self.rms.mean, self.rms.var = d["count"], d["mean"], d["var"]
+        self.returns = np.asarray(d["returns"], dtype=np.float64)
 
 
 class SimAwarePPO(PPO):
@@ -370,15 +362,21 @@ class Trainer:
                 raise ValueError(f"{self.out} holds a run with a different config; pass a new "
                                  "--out directory (or delete it) to start another run")
         else:
-            _atomic_write(path, json.dumps(new, indent=2))
+            atomic_write_text(path, json.dumps(new, indent=2))
         method = METHODS[self.cfg.method]
-        _atomic_write(self.out / MANIFEST, json.dumps({
+        atomic_write_text(self.out / MANIFEST, json.dumps({
             "entry_point": "contactbench.policies.ppo:load_trained",
             "obs_features": method.obs_features, "action_mode": method.action_mode,
             "name": f"{method.name} ({self.cfg.budget.name}, seed {self.cfg.seed})"}, indent=2))
 
     def checkpoints(self) -> list[Path]:
-        return sorted(self.out.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+        return checkpoints(self.out)
+
+    @property
+    def done_iterations(self) -> int:
+        """Iterations of the last checkpoint (0 before the first)."""
+        ckpts = self.checkpoints()
+        return checkpoint_iteration(ckpts[-1]) if ckpts else 0
 
     def run(self) -> dict[str, Any]:
         """Train to the budget; returns the last curve row."""
@@ -478,7 +476,7 @@ class Trainer:
         text = [",".join(CURVE_FIELDS)]
         text += [",".join("" if r.get(k) is None else str(r[k]) for k in CURVE_FIELDS)
                  for r in rows]
-        _atomic_write(path, "\n".join(text) + "\n")
+        atomic_write_text(path, "\n".join(text) + "\n")
 
     def plot(self) -> Path:
         """``curve.png``: success rate and mean reward per iteration."""
@@ -513,15 +511,19 @@ def _drop_flags(infos: dict[str, Any], dones: np.ndarray, n: int) -> np.ndarray:
     return flags
 
 
+def checkpoint_iteration(path: Path) -> int:
+    """``model_<it>.pt`` -> it."""
+    return int(path.stem.split("_")[1])
+
+
+def checkpoints(directory: Path) -> list[Path]:
+    """A run directory's ``model_*.pt``, oldest first."""
+    return sorted(Path(directory).glob("model_*.pt"), key=checkpoint_iteration)
+
+
 def read_curve(path: Path) -> list[dict[str, str]]:
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
 
 
 @dataclass
@@ -556,7 +558,7 @@ def load_trained(directory: str | Path, checkpoint: str | Path | None = None) ->
     directory = Path(directory)
     raw = json.loads((directory / "config.json").read_text())
     manifest = json.loads((directory / MANIFEST).read_text())
-    ckpts = sorted(directory.glob("model_*.pt"), key=lambda p: int(p.stem.split("_")[1]))
+    ckpts = checkpoints(directory)
     path = Path(checkpoint) if checkpoint is not None else (ckpts[-1] if ckpts else None)
     if path is None or not path.exists():
         raise ValueError(f"{directory} has no model_*.pt checkpoint yet; train first "
@@ -601,6 +603,8 @@ __all__ = [
     "TrainedPolicy",
     "Trainer",
     "build_models",
+    "checkpoint_iteration",
+    "checkpoints",
     "load_trained",
     "make_config",
     "make_vec_env",

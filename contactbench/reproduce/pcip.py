@@ -30,6 +30,7 @@ import numpy as np
 
 from contactbench.envs.registry import REGISTRY
 from contactbench.evaluation import episode_seeds, evaluate
+from contactbench.paths import atomic_write_text
 from contactbench.policies import OpenLoopPolicy, load_policy
 from contactbench.policies.ppo import METHODS, Trainer, make_config
 from contactbench.stats import interval_estimates, iqm_per_task
@@ -100,8 +101,7 @@ def _policy(env_id, method, budget, seed, out, kw, progress):
         return OpenLoopPolicy()
     run_dir = out / "runs" / env_id.split("/")[-1] / f"{method}-{budget}-s{seed}"
     trainer = Trainer(make_config(env_id, method, budget, seed, env_kwargs=kw), run_dir)
-    done = trainer.checkpoints()
-    if not done or int(done[-1].stem.split("_")[1]) < trainer.cfg.budget.iterations:
+    if trainer.done_iterations < trainer.cfg.budget.iterations:
         if progress is not None:
             progress(f"train {method} {env_id} seed {seed}")
         trainer.run()
@@ -120,9 +120,7 @@ def _evaluate(cell: Cell, fig: str, policy, out: Path, kw, n_eps, progress) -> d
         doc = evaluate(cell.env_id, policy, split=cell.split, perturbation=cell.perturbation,
                        seeds=episode_seeds(EVAL_SEED_BASE, n_eps), env_kwargs=kw)
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(doc))
-        tmp.replace(path)
+        atomic_write_text(path, json.dumps(doc))
     return {"env_id": cell.env_id, "method": cell.method, "seed": cell.seed, "figure": fig,
             "split": cell.split, "perturbation": cell.perturbation,
             "success_rate": doc["summary"]["success_rate"],
