@@ -394,6 +394,9 @@ class Trainer:
         obs_np, _ = vec.reset(seed=cfg.seed)
         obs = _obs_td(obs_np, n)
         num_actions = int(np.prod(vec.single_action_space.shape))
+        # Kept in every checkpoint, so loading a policy builds no env.
+        self._spaces = {"obs_shapes": {k: list(v.shape[1:]) for k, v in obs.items()},
+                        "num_actions": num_actions}
         actor, critic, _ = build_models(obs, num_actions, ppo)
         storage = RolloutStorage("rl", n, horizon, obs, [num_actions], "cpu")
         batch = n * horizon
@@ -464,7 +467,7 @@ class Trainer:
               norm: ReturnNormalizer | None) -> None:
         state = {"alg": alg.save(), "iteration": iteration, "curriculum_depth": depth,
                  "wall_s": wall, "torch_rng": torch.get_rng_state(),
-                 "reward_norm": norm.state() if norm else None}
+                 "reward_norm": norm.state() if norm else None, **self._spaces}
         tmp = self.out / f".model_{iteration}.pt.tmp"
         torch.save(state, tmp)
         tmp.replace(self.out / f"model_{iteration}.pt")
@@ -553,7 +556,8 @@ def load_trained(directory: str | Path, checkpoint: str | Path | None = None) ->
     """The policy-package entry point of a ``contactbench train`` directory.
 
     Loads the latest ``model_*.pt`` (or ``checkpoint``) and rebuilds the
-    actor from ``config.json`` and the env's observation space.
+    actor from ``config.json`` and the observation shapes the checkpoint
+    records.
     """
     directory = Path(directory)
     raw = json.loads((directory / "config.json").read_text())
@@ -565,16 +569,9 @@ def load_trained(directory: str | Path, checkpoint: str | Path | None = None) ->
                          "(`contactbench train ... --out DIR`)")
     ppo = _ppo_from_json(raw["ppo"])
     method = METHODS[raw["method"]]
-    env = gym.make(raw["env_id"], obs_features=method.obs_features,
-                   action_mode=method.action_mode, **raw.get("env_kwargs", {}))
-    try:
-        space = env.observation_space
-        sample = {k: np.zeros((1, *s.shape), np.float32) for k, s in space.spaces.items()}
-        num_actions = int(np.prod(env.action_space.shape))
-    finally:
-        env.close()
-    actor, _, _ = build_models(_obs_td(sample, 1), num_actions, ppo)
     state = torch.load(path, map_location="cpu", weights_only=False)
+    sample = {k: np.zeros((1, *shape), np.float32) for k, shape in state["obs_shapes"].items()}
+    actor, _, _ = build_models(_obs_td(sample, 1), state["num_actions"], ppo)
     actor.load_state_dict(state["alg"]["actor_state_dict"])
     actor.eval()
     return TrainedPolicy(actor, manifest.get("name", method.name), method.obs_features,
