@@ -17,6 +17,7 @@ import subprocess
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
@@ -213,12 +214,16 @@ def results_schema() -> dict[str, Any]:
     return json.loads(text)
 
 
-def validate_results(doc: Any) -> None:
-    """Raise ``ValueError`` naming the first problem when ``doc`` is not a valid results file."""
+@lru_cache(maxsize=1)
+def _validator():
     import jsonschema
 
-    validator = jsonschema.Draft202012Validator(results_schema())
-    errors = sorted(validator.iter_errors(doc), key=lambda e: list(e.absolute_path))
+    return jsonschema.Draft202012Validator(results_schema())
+
+
+def validate_results(doc: Any) -> None:
+    """Raise ``ValueError`` naming the first problem when ``doc`` is not a valid results file."""
+    errors = sorted(_validator().iter_errors(doc), key=lambda e: list(e.absolute_path))
     if errors:
         e = errors[0]
         where = "/".join(str(p) for p in e.absolute_path) or "<root>"
