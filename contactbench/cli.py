@@ -236,14 +236,16 @@ def bench_nominal(
         task = progress.add_task(env_id, total=seeds * len(levels))
         for level in levels:
             progress.update(task, description=f"{env_id} {level}")
-            rows.append(eb.open_loop(env_id, range(seeds), level, split,
+            rows.extend(eb.open_loop(env_id, range(seeds), level, split,
                                      progress=lambda: progress.update(task, advance=1)))
     table = Table(title=f"Open-loop nominal, {env_id}, {split} contexts, seeds 0-{seeds - 1}")
-    for col in ("perturbation", "success", "rate", "invalid (guard)"):
-        table.add_column(col, justify="left" if col == "perturbation" else "right")
-    for r in rows:
-        table.add_row(r.perturbation, f"{r.successes}/{r.seeds - r.invalid}",
-                      f"{100 * r.success_rate:.0f}%", str(r.invalid))
+    for col in ("perturbation", "variant", "success", "rate", "invalid (guard)"):
+        table.add_column(col, justify="left" if col in ("perturbation", "variant") else "right")
+    for i, r in enumerate(rows):
+        last_of_level = i + 1 == len(rows) or rows[i + 1].variant is None
+        table.add_row(r.perturbation, r.variant or "all", f"{r.successes}/{r.seeds - r.invalid}",
+                      f"{100 * r.success_rate:.0f}%" if r.seeds > r.invalid else "-",
+                      str(r.invalid), end_section=last_of_level)
     console.print(table)
     if json_path is not None:
         from contactbench.geometry.benchmark import machine_info

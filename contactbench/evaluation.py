@@ -40,7 +40,8 @@ class EpisodeResult:
 
     ``invalid`` marks an episode the interpenetration guard of REFERENCE.md
     drops (deepest penetration above 1 mm); it is left out of the success
-    rate, as the guard says, but kept in the file.
+    rate, as the guard says, but kept in the file. ``variant`` is the
+    episode's geometry or object (``info["variant"]``), for per-object rows.
     """
 
     seed: int
@@ -49,10 +50,13 @@ class EpisodeResult:
     steps: int
     max_penetration_m: float
     invalid: bool
+    variant: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["return"] = d.pop("ret")
+        if d["variant"] is None:
+            del d["variant"]
         return d
 
 
@@ -91,8 +95,9 @@ def run_episode(env: gym.Env, policy: Policy, seed: int) -> EpisodeResult:
         invalid = invalid or bool(info.get("invalid_episode", False))
         if term or trunc:
             break
+    variant = info.get("variant")
     return EpisodeResult(int(seed), bool(info["success"]) and not invalid, ret, steps, pen,
-                         invalid)
+                         invalid, None if variant is None else str(variant))
 
 
 def make_env(env_id: str, policy: Policy, split: str, perturbation: str,

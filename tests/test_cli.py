@@ -8,6 +8,7 @@ from typer.testing import CliRunner
 
 from contactbench import __version__
 from contactbench.cli import app, registered_env_ids
+from contactbench.envs.tasks.insert import GEOMETRIES
 
 runner = CliRunner()
 
@@ -38,11 +39,16 @@ def test_bench_commands_reject_unknown_input():
 def test_bench_nominal_writes_rows(tmp_path):
     out = tmp_path / "n.json"
     res = runner.invoke(app, ["bench", "nominal", "--env", "contactbench/Insert-v0", "--seeds",
-                              "1", "--perturbations", "none", "--json", str(out)])
+                              "2", "--perturbations", "none", "--json", str(out)])
     assert res.exit_code == 0, res.output
     rows = json.loads(out.read_text())["rows"]
-    assert rows[0]["perturbation"] == "none" and rows[0]["seeds"] == 1
-    assert rows[0]["successes"] + rows[0]["invalid"] <= 1
+    assert rows[0]["perturbation"] == "none" and rows[0]["seeds"] == 2
+    assert rows[0]["variant"] is None and rows[0]["successes"] + rows[0]["invalid"] <= 2
+    # One row per geometry drawn; together they are the first row.
+    per = rows[1:]
+    assert per and all(r["variant"] in GEOMETRIES for r in per)
+    assert sum(r["seeds"] for r in per) == 2
+    assert sum(r["successes"] for r in per) == rows[0]["successes"]
 
 
 def test_bench_geometry_writes_the_figures(tmp_path):

@@ -10,6 +10,7 @@ the reward sum of section 7.4.3, state snapshots and rendering.
 
 from __future__ import annotations
 
+import math
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -111,20 +112,21 @@ def resolve_features(obs_features: str | Sequence[str]) -> tuple[str, ...]:
 
 def integrate(pose: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
     """Euler step of a pose (7,) by a world twist (6,): p += v dt, R <- exp(w dt) R."""
-    out = pose.copy()
-    out[:3] += twist[:3] * dt
-    rv = twist[3:] * dt
-    angle = float(np.linalg.norm(rv))
+    out = np.array(pose, dtype=np.float64)
+    out[:3] += np.asarray(twist[:3], dtype=np.float64) * dt
+    # Scalar math: this runs every env step, where numpy's per-call cost dominates.
+    rx, ry, rz = float(twist[3]) * dt, float(twist[4]) * dt, float(twist[5]) * dt
+    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
     if angle > 0:
-        h = 0.5 * angle
-        dq = np.r_[rv / angle * np.sin(h), np.cos(h)]
-        x1, y1, z1, w1 = dq
-        x2, y2, z2, w2 = pose[3:]
-        q = np.array((w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                      w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-                      w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-                      w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2))
-        out[3:] = q / np.linalg.norm(q)
+        k = math.sin(0.5 * angle) / angle
+        x1, y1, z1, w1 = rx * k, ry * k, rz * k, math.cos(0.5 * angle)
+        x2, y2, z2, w2 = (float(v) for v in pose[3:])
+        x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
+        y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
+        z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+        w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+        n = math.sqrt(x * x + y * y + z * z + w * w)
+        out[3], out[4], out[5], out[6] = x / n, y / n, z / n, w / n
     return out
 
 
@@ -207,7 +209,7 @@ class NominalTaskEnv(gym.Env):
         self.nominal_source = nominal
         self.feature_keys = resolve_features(obs_features)
         self.fcfg = feature_config or FeatureConfig()
-        self.physics = physics or PhysicsConfig()
+        self.physics = physics or self.default_physics
         self.dt = self.physics.control_dt
         self.world = World(self.physics)
         self.robot = Panda(self.world, self.robot_base, self.gains)
@@ -222,6 +224,8 @@ class NominalTaskEnv(gym.Env):
     # -- hooks ----------------------------------------------------------------------------
     robot_base: ClassVar[tuple[float, float, float]] = (-0.55, 0.0, 0.0)
     gains: ClassVar[ImpedanceGains] = ImpedanceGains()
+    default_physics: ClassVar[PhysicsConfig] = PhysicsConfig()
+    """Used when the ``physics`` kwarg is None."""
 
     def _load_scene(self) -> None:
         """Create the bodies that live for the whole env (table, ...)."""

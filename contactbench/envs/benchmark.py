@@ -101,6 +101,8 @@ class OpenLoopRow:
     seeds: int
     successes: int
     invalid: int
+    variant: str | None = None
+    """The geometry or object these seeds drew; None for all of them."""
 
     @property
     def success_rate(self) -> float:
@@ -109,11 +111,13 @@ class OpenLoopRow:
 
 
 def open_loop(env_id: str, seeds: Sequence[int], perturbation: str, split: str = "train",
-              progress: Callable[[], None] | None = None, **kwargs) -> OpenLoopRow:
+              progress: Callable[[], None] | None = None, **kwargs) -> list[OpenLoopRow]:
     """Execute the nominal open loop (zero residual) for each seed; success at the end.
 
-    Episodes the interpenetration guard marks invalid are left out of the
-    success rate, as REFERENCE.md's guard says.
+    Returns the row over all seeds, then one per variant (geometry or
+    object) the seeds drew, sorted by name. Episodes the interpenetration
+    guard marks invalid are left out of the success rate, as REFERENCE.md's
+    guard says.
     """
     from contactbench.evaluation import evaluate
     from contactbench.policies import OpenLoopPolicy
@@ -121,9 +125,15 @@ def open_loop(env_id: str, seeds: Sequence[int], perturbation: str, split: str =
     doc = evaluate(env_id, OpenLoopPolicy(), split=split, perturbation=perturbation,
                    seeds=[int(s) for s in seeds], env_kwargs=kwargs,
                    progress=(lambda _: progress()) if progress is not None else None)
+    def row(eps: list[dict], variant: str | None) -> OpenLoopRow:
+        return OpenLoopRow(env_id, split, perturbation, len(eps),
+                           sum(e["success"] for e in eps), sum(e["invalid"] for e in eps),
+                           variant)
+
     eps = doc["episodes"]
-    return OpenLoopRow(env_id, split, perturbation, len(eps), sum(e["success"] for e in eps),
-                       sum(e["invalid"] for e in eps))
+    variants = sorted({e["variant"] for e in eps if "variant" in e})
+    return [row(eps, None)] + [row([e for e in eps if e.get("variant") == v], v)
+                               for v in variants]
 
 
 __all__ = ["REFERENCE_ID", "OpenLoopRow", "Throughput", "measure", "open_loop", "throughput"]

@@ -13,7 +13,7 @@ from conftest import run_open_loop
 import contactbench  # noqa: F401
 from contactbench.envs import features as F
 from contactbench.envs.context import Uniform, sample_outside
-from contactbench.envs.tasks.insert import DISTRIBUTIONS, InsertEnv
+from contactbench.envs.tasks.insert import DISTRIBUTIONS, SDF_EPS, InsertEnv, peg_sdf
 
 
 @pytest.fixture(scope="module")
@@ -76,6 +76,11 @@ def test_success_and_sdf_reward_on_hand_built_states(env):
     env.world.set_pose(peg, higher[:3], higher[3:])
     r_higher = env._task_reward(env._evaluate())
     assert at_goal > r_lifted > r_higher
+    # Eq. 7.5 written out: the goal peg's exact SDF at the peg's own samples.
+    rel = F.inverse(F.pose_matrix(env.nominal.goal)) @ F.pose_matrix(higher)
+    pts = F.transform_points(rel, env._sdf_points)
+    want = -math.log(np.maximum(peg_sdf(env.dims, pts), 0.0).mean() + SDF_EPS)
+    assert r_higher == pytest.approx(want, rel=1e-12)
     # Inside the hole depth-wise but off the axis: not a success.
     off = F.compose(env.context.socket_pose, F.pose((0.02, 0.0, 0.005), (0, 0, 0)))
     env.world.set_pose(peg, off[:3], off[3:])

@@ -7,6 +7,7 @@ import pytest
 from typer.testing import CliRunner
 
 from contactbench.cli import app
+from contactbench.envs.tasks.insert import GEOMETRIES
 from contactbench.evaluation import (
     episode_seeds,
     evaluate,
@@ -39,7 +40,8 @@ def test_results_validate_and_hold_what_the_issue_lists(doc):
     validate_results(json.loads(json.dumps(doc)))
     assert doc["env_id"] == "contactbench/Insert-v0" and doc["env_spec"]["max_episode_steps"]
     assert set(doc["episodes"][0]) == {"seed", "success", "return", "steps",
-                                       "max_penetration_m", "invalid"}
+                                       "max_penetration_m", "invalid", "variant"}
+    assert {e["variant"] for e in doc["episodes"]} <= set(GEOMETRIES)
     assert doc["summary"]["episodes"] == 3 and len(doc["summary"]["ci95"]) == 2
     assert doc["versions"]["contactbench"] and "git_commit" in doc
     assert all(e["steps"] == 300 for e in doc["episodes"])

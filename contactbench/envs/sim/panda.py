@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as pb
+from numba import njit
 
 from contactbench.envs.sim.world import World
 from contactbench.paths import home
@@ -123,6 +124,46 @@ def quat_to_matrix(q) -> np.ndarray:
     return np.asarray(pb.getMatrixFromQuaternion(list(q)), dtype=np.float64).reshape(3, 3)
 
 
+@njit(cache=True)
+def _torque_map(lin, ang, mass, target_twist, stiffness, posture, zeta, null_k, null_d):
+    """(A, C, N_k, b) of tau - g = A e - C qd - N_k q + b for one control step."""
+    jac = np.empty((6, 7))
+    jac[:3] = lin[:, :7]
+    jac[3:] = ang[:, :7]
+    minv = np.linalg.inv(np.ascontiguousarray(mass[:7, :7]))
+    lam = np.linalg.inv(jac @ minv @ jac.T + 1e-6 * np.eye(6))
+    damping = np.empty(6)
+    for i in range(6):
+        damping[i] = 2.0 * zeta * np.sqrt(stiffness[i] * max(lam[i, i], 1e-4))
+    null_t = np.eye(7) - jac.T @ (lam @ jac @ minv)  # dynamically consistent N^T
+    jt_d = jac.T * damping
+    n_k = null_k * null_t
+    return (np.ascontiguousarray(jac.T * stiffness), jt_d @ jac + null_d * null_t, n_k,
+            jt_d @ target_twist + n_k @ posture)
+
+
+@njit(cache=True)
+def _torques(a, c, n_k, b, limits, q, qd, ee_pos, ee_quat, target_pos, target_quat):
+    """tau - g (7,), clipped to the limits, for one physics step."""
+    x, y, z, w = ee_quat[0], ee_quat[1], ee_quat[2], ee_quat[3]
+    tx, ty, tz, tw = target_quat[0], target_quat[1], target_quat[2], target_quat[3]
+    # Rotation error from q_t q^-1: 2 sign(w) vec, exact to second order in
+    # the angle, which stays small under impedance.
+    ex = tw * -x + tx * w + ty * -z - tz * -y
+    ey = tw * -y - tx * -z + ty * w + tz * -x
+    ez = tw * -z + tx * -y - ty * -x + tz * w
+    ew = tw * w + tx * x + ty * y + tz * z
+    sgn = 2.0 if ew >= 0 else -2.0
+    err = np.empty(6)
+    for i in range(3):
+        err[i] = target_pos[i] - ee_pos[i]
+    err[3], err[4], err[5] = sgn * ex, sgn * ey, sgn * ez
+    tau = a @ err - c @ qd - n_k @ q + b
+    for i in range(7):
+        tau[i] = min(max(tau[i], -limits[i]), limits[i])
+    return tau
+
+
 class Panda:
     """A fixed-base Panda in a :class:`World`, torque-controlled through impedance.
 
@@ -150,9 +191,8 @@ class Panda:
             world.set_dynamics(self.body, link, lateralFriction=1.0, spinningFriction=0.001)
         self._arm = list(ARM_JOINTS)
         self._target_pos = np.zeros(3)
-        self._target_quat = (0.0, 0.0, 0.0, 1.0)
+        self._target_quat = np.array([0.0, 0.0, 0.0, 1.0])
         self._target_twist = np.zeros(6)
-        self._jac = np.zeros((6, 7))
         self._a = np.zeros((7, 6))
         self._c = np.zeros((7, 7))
         self._n_k = np.zeros((7, 7))
@@ -248,7 +288,7 @@ class Panda:
         it a 0.1 m/s target lags by about 2 cm at these gains (measured).
         """
         self._target_pos = np.asarray(pose[:3], dtype=np.float64)
-        self._target_quat = tuple(float(v) for v in pose[3:])
+        self._target_quat = np.array(pose[3:], dtype=np.float64)
         self._target_twist = np.zeros(6) if twist is None else np.asarray(twist, np.float64)
 
     def update_model(self) -> None:
@@ -257,51 +297,31 @@ class Panda:
         Within a control step the torque is affine in the per-physics-step
         measurements: tau = A e - C qd - N_k q + b, with e the pose error.
         Folding J, K, D and the null-space projector into A, C, N_k and b
-        here leaves three small mat-vecs per physics step.
+        here (compiled, :func:`_torque_map`) leaves three small mat-vecs per
+        physics step.
         """
         q, _ = self.joint_state()
         ql = q.tolist()
         zero = [0.0] * 9
         lin, ang = pb.calculateJacobian(self.body, EE_LINK, [0.0, 0.0, 0.0], ql, zero, zero,
                                         physicsClientId=self.cid)
-        jac = np.vstack((np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]))
-        mass = np.asarray(pb.calculateMassMatrix(self.body, ql, physicsClientId=self.cid))[:7, :7]
-        minv = np.linalg.inv(mass)
-        lam = np.linalg.inv(jac @ minv @ jac.T + 1e-6 * np.eye(6))
-        gravity = np.asarray(pb.calculateInverseDynamics(
+        mass = np.asarray(pb.calculateMassMatrix(self.body, ql, physicsClientId=self.cid))
+        self._gravity = np.asarray(pb.calculateInverseDynamics(
             self.body, ql, zero, zero, physicsClientId=self.cid))[:7]
         g = self.gains
-        damping = 2.0 * g.damping_ratio * np.sqrt(self.stiffness * np.clip(np.diag(lam), 1e-4,
-                                                                           None))
-        null_t = np.eye(7) - jac.T @ (lam @ jac @ minv)  # dynamically consistent N^T
-        jt_d = jac.T * damping
-        self._jac = jac
-        self._a = jac.T * self.stiffness
-        self._c = jt_d @ jac + g.null_damping * null_t
-        self._n_k = g.null_stiffness * null_t
-        self._b = jt_d @ self._target_twist + self._n_k @ self.posture
-        self._gravity = gravity
+        self._a, self._c, self._n_k, self._b = _torque_map(
+            np.asarray(lin), np.asarray(ang), mass, self._target_twist, self.stiffness,
+            self.posture, g.damping_ratio, g.null_stiffness, g.null_damping)
 
     def apply_torques(self) -> np.ndarray:
         """Send the impedance torques for this physics step; returns tau - g (7,)."""
         s = pb.getJointStates(self.body, self._arm, physicsClientId=self.cid)
-        q = np.array([x[0] for x in s])
-        qd = np.array([x[1] for x in s])
         ls = pb.getLinkState(self.body, EE_LINK, computeForwardKinematics=1,
                              physicsClientId=self.cid)
-        p, (x, y, z, w) = ls[4], ls[5]
-        tx, ty, tz, tw = self._target_quat
-        # Rotation error from the quaternion q_t q^-1: 2 sign(w) vec, exact to
-        # second order in the angle, which stays small under impedance.
-        ex = tw * -x + tx * w + ty * -z - tz * -y
-        ey = tw * -y - tx * -z + ty * w + tz * -x
-        ez = tw * -z + tx * -y - ty * -x + tz * w
-        ew = tw * w + tx * x + ty * y + tz * z
-        sgn = 2.0 if ew >= 0 else -2.0
-        tp = self._target_pos
-        err = np.array((tp[0] - p[0], tp[1] - p[1], tp[2] - p[2], sgn * ex, sgn * ey, sgn * ez))
-        tau = self._a @ err - self._c @ qd - self._n_k @ q + self._b
-        tau = np.clip(tau, -TORQUE_LIMITS, TORQUE_LIMITS)
+        tau = _torques(self._a, self._c, self._n_k, self._b, TORQUE_LIMITS,
+                       np.array([x[0] for x in s]), np.array([x[1] for x in s]),
+                       np.asarray(ls[4]), np.asarray(ls[5]), self._target_pos,
+                       self._target_quat)
         pb.setJointMotorControlArray(self.body, self._arm, pb.TORQUE_CONTROL,
                                      forces=(tau + self._gravity).tolist(),
                                      physicsClientId=self.cid)

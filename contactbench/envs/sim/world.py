@@ -43,6 +43,11 @@ class PhysicsConfig:
         1.1-1.5 mm into a socket rim or floor and squeeze past 0.5 mm
         misalignments that jam a rigid peg; 0.8 keeps penetration under
         0.5 mm over 30 Insert episodes, so jams stay jams (measured).
+    cone_friction
+        Bullet's implicit friction cone (pybullet's default) or, False, its
+        two-direction approximation, the first along the sliding velocity
+        (PhysX, under the thesis' Isaac Gym, also applies friction along two
+        directions). Tasks choose (``NominalTaskEnv.default_physics``).
     gravity
         m/s^2 along -z.
     """
@@ -51,6 +56,7 @@ class PhysicsConfig:
     substeps: int = 5
     solver_iterations: int = 30
     contact_erp: float = 0.8
+    cone_friction: bool = True
     gravity: float = 9.81
 
     def __post_init__(self) -> None:
@@ -136,6 +142,7 @@ class World:
             fixedTimeStep=self.physics.physics_dt,
             numSolverIterations=self.physics.solver_iterations,
             contactERP=self.physics.contact_erp,
+            enableConeFriction=int(self.physics.cone_friction),
             # Deterministic: no random solver order, no multi-threading.
             deterministicOverlappingPairs=1,
             physicsClientId=self.client)

@@ -407,7 +407,7 @@ class PivotEnv(NominalTaskEnv):
 
     def _info(self, ev: dict[str, Any], terms: dict[str, Any]) -> dict[str, Any]:
         info = super()._info(ev, terms)
-        info["object"] = self.context.object
+        info["object"] = info["variant"] = self.context.object
         return info
 
 
