@@ -311,10 +311,10 @@ class NominalTaskEnv(gym.Env):
         if not np.all(np.isfinite(a)):
             raise ValueError("action contains NaN or inf; pass finite numbers in [-1, 1] "
                              "(values outside are clipped)")
-        a = np.clip(a, -1.0, 1.0)
+        a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip costs 5x more on 6 numbers
         ee = self.robot.ee_pose()
         rot = F.pose_matrix(ee)[:3, :3]
-        twist = np.r_[rot @ (a[:3] * self._scale[:3]), rot @ (a[3:] * self._scale[3:])]
+        twist = np.concatenate((rot @ (a[:3] * self._scale[:3]), rot @ (a[3:] * self._scale[3:])))
         nom = self.nominal
         if self.action_mode == "residual" and self._t < len(nom):
             twist = twist + nom.command_twists[self._t]

@@ -66,6 +66,12 @@ def pose(position, rotvec) -> np.ndarray:
 
 def inverse(t: np.ndarray) -> np.ndarray:
     """(..., 4, 4) inverse of rigid transforms."""
+    if t.ndim == 2:  # the per-step case: no einsum set-up
+        out = np.eye(4)
+        rt = t[:3, :3].T
+        out[:3, :3] = rt
+        out[:3, 3] = -(rt @ t[:3, 3])
+        return out
     out = np.zeros_like(t)
     rt = np.swapaxes(t[..., :3, :3], -1, -2)
     out[..., :3, :3] = rt
@@ -178,8 +184,9 @@ def progress_point(object_pose: np.ndarray, nominal_clouds: np.ndarray,
 
 def window(k_star: int, length: int, n_past: int = 0, n_future: int = 1) -> np.ndarray:
     """Knot indices [k* - n_p, k* + n_f], clamped to [0, length - 1] (thesis: n_p 0, n_f 1)."""
-    idx = np.arange(k_star - n_past, k_star + n_future + 1)
-    return np.clip(idx, 0, length - 1)
+    last = length - 1
+    return np.array([min(max(k, 0), last)
+                     for k in range(k_star - n_past, k_star + n_future + 1)], dtype=np.int64)
 
 
 def pad_points(points: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
