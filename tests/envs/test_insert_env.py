@@ -165,3 +165,14 @@ def test_bad_kwargs_raise_clear_errors():
                           ({"nominal": "bank"}, "nominal")):
         with pytest.raises(ValueError, match=match):
             InsertEnv(**kwargs)
+
+
+def test_round_socket_is_drawn():
+    # 33 primitives: more than one visual-shape array takes, so it is one mesh.
+    env = InsertEnv(perturbation="none", geometries=("round_8",), render_mode="rgb_array")
+    env.reset(seed=0)
+    img = env.render().astype(int)
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    socket_blue = (b > r + 40) & (b > g + 10)  # rgba (0.3, 0.5, 0.8) under shading
+    assert socket_blue.sum() > 100  # 200 here; 0 before the socket had a visual
+    env.close()

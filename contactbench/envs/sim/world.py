@@ -102,6 +102,37 @@ class Shape:
                              f"got {self.size!r}")
 
 
+MAX_VISUAL_ARRAY = 16
+"""Most shapes one createVisualShapeArray takes (pybullet 3.2.7 segfaults above)."""
+
+
+def shapes_mesh(shapes: Sequence[Shape], sections: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """One triangle mesh of a compound's primitives (for its visual), body frame.
+
+    Returns
+    -------
+    vertices : (V, 3) float64
+    faces : (F, 3) int64
+    """
+    import trimesh
+    from scipy.spatial.transform import Rotation
+
+    parts = []
+    for sh in shapes:
+        if sh.kind == "box":
+            m = trimesh.creation.box(extents=sh.size)
+        else:
+            m = trimesh.creation.cylinder(radius=sh.size[0], height=sh.size[1],
+                                          sections=sections)
+        t = np.eye(4)
+        t[:3, :3] = Rotation.from_quat(sh.quaternion).as_matrix()
+        t[:3, 3] = sh.position
+        m.apply_transform(t)
+        parts.append(m)
+    mesh = trimesh.util.concatenate(parts)
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+
+
 @dataclass(frozen=True)
 class ContactSummary:
     """Contacts between two bodies at one instant.
@@ -178,10 +209,16 @@ class World:
         col = pb.createCollisionShapeArray(
             types, radii=radii, halfExtents=half, lengths=lengths, collisionFramePositions=pos,
             collisionFrameOrientations=quat, physicsClientId=self.client)
-        vis = pb.createVisualShapeArray(
-            types, radii=radii, halfExtents=half, lengths=lengths, visualFramePositions=pos,
-            visualFrameOrientations=quat, rgbaColors=[list(rgba)] * len(shapes),
-            physicsClientId=self.client) if len(shapes) <= 16 else -1  # pybullet segfaults above 16
+        if len(shapes) <= MAX_VISUAL_ARRAY:
+            vis = pb.createVisualShapeArray(
+                types, radii=radii, halfExtents=half, lengths=lengths, visualFramePositions=pos,
+                visualFrameOrientations=quat, rgbaColors=[list(rgba)] * len(shapes),
+                physicsClientId=self.client)
+        else:
+            v, f = shapes_mesh(shapes)
+            vis = pb.createVisualShape(pb.GEOM_MESH, vertices=v.tolist(),
+                                       indices=f.reshape(-1).tolist(), rgbaColor=list(rgba),
+                                       physicsClientId=self.client)
         return self._create(mass, col, vis, position, quaternion, inertia_shift)
 
     def _create(self, mass, col, vis, position, quaternion, inertia_shift) -> int:
