@@ -174,6 +174,8 @@ def bench_envs(
         help="Comma-separated env ids (default: every contactbench id).")] = None,
     reference: Annotated[bool, typer.Option(
         help="Also time PandaPush-v3 when panda-gym is installed.")] = True,
+    rounds: Annotated[int, typer.Option(
+        min=1, help="Chunks the ids take turns in (a load change hits all alike).")] = 4,
 ) -> None:
     """Env steps per second, one core, all features on, beside PandaPush-v3."""
     from rich.progress import Progress
@@ -189,9 +191,13 @@ def bench_envs(
         def step(env_id: str, i: int) -> None:
             progress.update(task, advance=1, description=env_id)
 
-        result = eb.throughput(chosen, steps=steps, reference=reference, progress=step)
+        if steps < rounds:
+            _fail(f"--steps ({steps}) must be at least --rounds ({rounds})")
+        result = eb.throughput(chosen, steps=steps, reference=reference, rounds=rounds,
+                               progress=step)
     ref = result["reference"].get(eb.REFERENCE_ID, {}).get("steps_per_s")
-    table = Table(title=f"Env throughput, one core, {steps} steps each, random actions")
+    table = Table(title=f"Env throughput, one core, {steps} steps each in {rounds} turns, "
+                        "random actions")
     for col in ("env", "steps/s", "steps/s incl. resets", "reset s", f"vs {eb.REFERENCE_ID}"):
         table.add_column(col, justify="left" if col == "env" else "right")
     rows = list(result["envs"].items()) + list(result["reference"].items())

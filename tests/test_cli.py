@@ -76,12 +76,32 @@ def test_bench_geometry_unknown_asset_is_a_clear_error():
 
 def test_bench_envs_json_layout(tmp_path):
     out = tmp_path / "e.json"
-    res = runner.invoke(app, ["bench", "envs", "--steps", "20", "--ids",
+    res = runner.invoke(app, ["bench", "envs", "--steps", "20", "--rounds", "3", "--ids",
                               "contactbench/Insert-v0", "--no-reference", "--json", str(out)])
     assert res.exit_code == 0, res.output
     data = json.loads(out.read_text())
+    assert data["rounds"] == 3
     assert set(data["envs"]) == {"contactbench/Insert-v0"}
     row = data["envs"]["contactbench/Insert-v0"]
     assert row["steps"] == 20 and row["steps_per_s"] > 0
     assert row["steps_per_s"] >= row["steps_per_s_with_resets"]
     assert data["reference"] == {}
+
+
+def test_throughput_turns_do_not_change_the_rollout():
+    import gymnasium as gym
+    import numpy as np
+
+    from contactbench.envs.benchmark import _Timed
+
+    def make():
+        return gym.make("contactbench/Insert-v0", geometries=("rect_12",))
+
+    chunked, whole = _Timed(make, 3), _Timed(make, 3)
+    chunked.run(7)
+    chunked.run(13)
+    whole.run(20)
+    assert chunked.steps == whole.steps == 20
+    assert np.array_equal(chunked.env.unwrapped.command_pose, whole.env.unwrapped.command_pose)
+    chunked.env.close()
+    whole.env.close()

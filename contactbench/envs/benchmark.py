@@ -37,57 +37,80 @@ class Throughput:
     resets: int
 
 
+class _Timed:
+    """One env stepped with seeded uniform random actions, timed in resumable chunks."""
+
+    def __init__(self, make: Callable[[], gym.Env], seed: int) -> None:
+        self.env = make()
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.t_step = self.t_reset = 0.0
+        self.steps = self.resets = 0
+        self._reset()
+
+    def _reset(self) -> None:
+        t0 = time.perf_counter()
+        self.env.reset(seed=self.seed + self.resets)
+        self.t_reset += time.perf_counter() - t0
+        self.resets += 1
+
+    def run(self, steps: int, progress: Callable[[int], None] | None = None) -> None:
+        space = self.env.action_space
+        for _ in range(steps):
+            a = self.rng.uniform(space.low, space.high).astype(space.dtype)
+            t0 = time.perf_counter()
+            _, _, term, trunc, _ = self.env.step(a)
+            self.t_step += time.perf_counter() - t0
+            self.steps += 1
+            if term or trunc:
+                self._reset()
+            if progress is not None:
+                progress(self.steps - 1)
+
+    def result(self) -> Throughput:
+        return Throughput(self.steps / self.t_step, self.steps / (self.t_step + self.t_reset),
+                          self.t_reset / self.resets, self.steps, self.resets)
+
+
 def measure(make: Callable[[], gym.Env], steps: int, seed: int = 0,
             progress: Callable[[int], None] | None = None) -> Throughput:
     """Run ``steps`` env steps with seeded uniform random actions and time them."""
-    env = make()
-    rng = np.random.default_rng(seed)
-    env.action_space.seed(seed)
-    t_step = t_reset = 0.0
-    resets = 0
-    t0 = time.perf_counter()
-    env.reset(seed=seed)
-    t_reset += time.perf_counter() - t0
-    resets += 1
-    low, high = env.action_space.low, env.action_space.high
-    for i in range(steps):
-        a = rng.uniform(low, high).astype(env.action_space.dtype)
-        t0 = time.perf_counter()
-        _, _, term, trunc, _ = env.step(a)
-        t_step += time.perf_counter() - t0
-        if term or trunc:
-            t0 = time.perf_counter()
-            env.reset(seed=seed + resets)
-            t_reset += time.perf_counter() - t0
-            resets += 1
-        if progress is not None:
-            progress(i)
-    env.close()
-    return Throughput(steps / t_step, steps / (t_step + t_reset), t_reset / resets, steps,
-                      resets)
+    timed = _Timed(make, seed)
+    timed.run(steps, progress)
+    timed.env.close()
+    return timed.result()
 
 
 def throughput(env_ids: Iterable[str], steps: int = 2000, seed: int = 0,
-               reference: bool = True,
+               reference: bool = True, rounds: int = 4,
                progress: Callable[[str, int], None] | None = None) -> dict:
     """``{"envs": {id: {...}}, "reference": {"PandaPush-v3": {...}}}`` (reference if installed).
 
     Every contactbench id runs with all features on (``obs_features="pcip"``).
+    The ids and the reference take turns in ``rounds`` chunks of
+    ``steps / rounds`` steps, so a change in the machine's load during the
+    run reaches all of them alike and their ratio stays fair.
     """
-    out: dict = {"envs": {}, "reference": {}}
-    for env_id in env_ids:
-        cb = (lambda i, e=env_id: progress(e, i)) if progress else None
-        res = measure(lambda e=env_id: gym.make(e, obs_features="pcip"), steps, seed, cb)
-        out["envs"][env_id] = asdict(res)
+    if rounds < 1 or steps < rounds:
+        raise ValueError(f"need 1 <= rounds <= steps; got rounds={rounds}, steps={steps}")
+    out: dict = {"envs": {}, "reference": {}, "rounds": rounds}
+    timed = {e: _Timed(lambda e=e: gym.make(e, obs_features="pcip"), seed) for e in env_ids}
     if reference:
         try:
             import panda_gym  # noqa: F401
         except ImportError:
             out["reference_missing"] = "panda-gym is not installed (pip install panda-gym)"
         else:
-            cb = (lambda i: progress(REFERENCE_ID, i)) if progress else None
-            out["reference"][REFERENCE_ID] = asdict(
-                measure(lambda: gym.make(REFERENCE_ID), steps, seed, cb))
+            timed[REFERENCE_ID] = _Timed(lambda: gym.make(REFERENCE_ID), seed)
+    chunks = [steps // rounds + (1 if r < steps % rounds else 0) for r in range(rounds)]
+    for n in chunks:
+        for env_id, t in timed.items():
+            cb = (lambda i, e=env_id: progress(e, i)) if progress else None
+            t.run(n, cb)
+    for env_id, t in timed.items():
+        t.env.close()
+        key = "reference" if env_id == REFERENCE_ID else "envs"
+        out[key][env_id] = asdict(t.result())
     return out
 
 
