@@ -314,10 +314,15 @@ class PivotEnv(NominalTaskEnv):
 
     reward_weights: ClassVar[RewardWeights] = RewardWeights(control=0.0, track=100.0,
                                                             d_track=0.02)
-    # 3000 N/m: at Insert's 1000 N/m the fingertip lagged 8 mm below the plan
-    # under the box's 10 N and lost it (measured); the rotations keep 50.
+    # Stiffer than Insert's 1000 N/m (IndustReal's). At 1000 the fingertip
+    # lagged 8 mm below the plan under the box's 10 N and lost it. At 3000 the
+    # box's far end, dragged off the plan, wedged its base on the block face,
+    # 8-14 mm up, at 10-15 deg: 7 of 33 boxes stood up in 100 seeds. 5000 in
+    # the horizontal plane (yaw-invariant) holds the fingertip on the planned
+    # arc: 9 of the first 14 box seeds stood up (at 3000, 2 of the first 6),
+    # peg and bottle 7 of 7 each; z stays 3000 (1000 sank the pad: 0 of 6).
     gains: ClassVar[ImpedanceGains] = ImpedanceGains(
-        stiffness=(3000.0, 3000.0, 3000.0, 50.0, 50.0, 50.0))
+        stiffness=(5000.0, 5000.0, 3000.0, 50.0, 50.0, 50.0))
 
     def __init__(self, *, objects: Sequence[str] | str = OBJECTS, **kwargs: Any) -> None:
         objs = (objects,) if isinstance(objects, str) else tuple(objects)
