@@ -319,7 +319,8 @@ class InsertEnv(NominalTaskEnv):
     the hole (``info["success"]``), judged at the end of the episode.
 
     **Version History.** v0: first release (pybullet, 250 Hz physics, 50 Hz
-    control, two-direction friction).
+    control). Revised before any release on 2026-12-15: two-direction
+    friction (was Bullet's cone).
     """
 
     reward_weights: ClassVar[RewardWeights] = RewardWeights(control=1.0, track=0.0,

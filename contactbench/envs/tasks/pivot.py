@@ -309,7 +309,8 @@ class PivotEnv(NominalTaskEnv):
     end of the episode (``info["success"]``).
 
     **Version History.** v0: first release (pybullet, 250 Hz physics, 50 Hz
-    control, STOCS planned online at reset).
+    control, STOCS planned online at reset). Revised before any release on
+    2026-12-15: 5000 N/m horizontal impedance (was 3000).
     """
 
     reward_weights: ClassVar[RewardWeights] = RewardWeights(control=0.0, track=100.0,
