@@ -169,6 +169,10 @@ class NominalTaskEnv(gym.Env):
         Override the task's Table 7.2 weights (a :class:`RewardWeights` or a
         mapping with ``control``, ``track``, ``d_track``); ``None`` keeps the
         thesis' values, which is what every reported score uses.
+    action_scale
+        Six positive numbers: the twist at ``|a| = 1`` (m/s for x, y, z,
+        then rad/s), overriding the task's ``action_scale`` for this
+        instance (the thesis gives no scale). ``None`` keeps the default.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -181,8 +185,15 @@ class NominalTaskEnv(gym.Env):
                  nominal: Any = "online", render_mode: str | None = None,
                  physics: PhysicsConfig | None = None,
                  feature_config: FeatureConfig | None = None,
-                 reward_weights: RewardWeights | dict | None = None) -> None:
+                 reward_weights: RewardWeights | dict | None = None,
+                 action_scale: Sequence[float] | None = None) -> None:
         self.split = check_choice("split", split, SPLITS)
+        if action_scale is not None:
+            scale = np.asarray(action_scale, dtype=np.float64).reshape(-1)
+            if scale.shape != (6,) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+                raise ValueError("action_scale must be 6 positive numbers (m/s, m/s, m/s, "
+                                 f"rad/s, rad/s, rad/s); got {action_scale!r}")
+            self.action_scale = tuple(float(v) for v in scale)
         self.perturbation = check_choice("perturbation", perturbation, PERTURBATIONS)
         self.action_mode = check_choice("action_mode", action_mode, ACTION_MODES)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
