@@ -626,7 +626,7 @@ def default_config(problem: PivotProblem, attempt: int = 0) -> StocsConfig:
       peg knot 7 cm deep in the table; 30 of 30 with this one).
     - penalty floor 10 instead of 1 (mu of eq. 4.9 via eq. 3.6): with 1,
       the standard peg's line search rejected every step from the second
-      iteration on (alpha = 0.8^20 taken regardless, Alg. 3.1) while the
+      iteration on (alpha = 0.8^20 was then taken regardless, Alg. 3.1) while the
       balance residual crept up to 4.5e-3 over 20 iterations; the force
       and velocity regularisation outweighed violations of that size. A
       strict retry retraces that path, so it is fixed here; on random

@@ -228,22 +228,27 @@ class LineSearchResult:
 
 def backtracking(phi: Callable[[float], float], phi0: float, *, shrink: float = 0.8,
                  max_steps: int = 20) -> LineSearchResult:
-    """Backtrack alpha from 1 by ``shrink`` until phi(alpha) <= phi0 (Alg. 3.1 l. 11-29).
+    """Backtrack alpha from 1 by ``shrink`` until phi(alpha) <= phi0 (Alg. 4.1 l. 15).
 
-    Plain decrease, no Armijo term, as in the thesis. If no step is accepted
-    in ``max_steps``, the last (smallest) alpha is returned with
-    ``accepted=False``: Alg. 3.1 lines 31-32 take it regardless.
+    Plain decrease, no Armijo term, as in the thesis. Trial steps are
+    1, shrink, ..., shrink^max_steps (N_LS^max = ``max_steps`` reductions).
+    If none decreases the merit, ``alpha = 0`` is returned with
+    ``accepted=False`` and ``merit=phi0``: Alg. 4.1 only moves by a step that
+    satisfies phi(x_k + alpha dx) <= phi(x_k). (Alg. 3.1 lines 31-32 took the
+    smallest trial step regardless, which let a rejected step move the
+    iterate and raise the merit.)
     """
     if not (0 < shrink < 1):
         raise ValueError(f"shrink must be in (0, 1); got {shrink}")
+    if max_steps < 0:
+        raise ValueError(f"max_steps must be >= 0; got {max_steps}")
     alpha = 1.0
-    value = phi(alpha)
-    for step in range(max_steps):
+    for step in range(max_steps + 1):
+        value = phi(alpha)
         if value <= phi0:
             return LineSearchResult(alpha, True, step, value)
         alpha *= shrink
-        value = phi(alpha)
-    return LineSearchResult(alpha, value <= phi0, max_steps, value)
+    return LineSearchResult(0.0, False, max_steps, float(phi0))
 
 
 # -- convergence ------------------------------------------------------------------------
@@ -469,6 +474,11 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
         x, z = problem.unpack(w)
         step_norm = float(ls.alpha * problem.step_norm(w_k, sol.w))
         fails = convergence_failures(problem.convergence(w, step_norm), cfg.tolerances)
+        if not ls.accepted:
+            # alpha = 0 makes condition 1 hold trivially; a rejected step is
+            # no evidence that the iterates have settled.
+            fails.insert(0, f"line search: no decrease of the merit in "
+                            f"{cfg.max_line_steps} reductions (step rejected)")
         rec = IterationRecord(k=k, index_points=index.total(),
                               mean_index_per_step=float(index.counts().mean()),
                               inner_iterations=sol.iterations, inner_success=sol.success,
@@ -481,13 +491,18 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
             progress(rec)
         if not fails:
             return ExchangeOutcome(PlanStatus.SUCCESS, w, index, history, "converged")
-        if (cfg.stable_index_stop and added == 0 and sol.success
-                and all(f.startswith("step") for f in fails)):
-            # Conditions 2-4 hold and the oracle found nothing new on the full
-            # geometry: the semi-infinite problem is solved; only the step has
-            # not settled (see ExchangeConfig.stable_index_stop).
+        only_step = all(f.startswith("step" if ls.accepted else "line search") for f in fails)
+        if cfg.stable_index_stop and added == 0 and sol.success and only_step:
+            # Conditions 2-4 hold on the full geometry and the oracle found
+            # nothing new: the semi-infinite problem is solved; only the step
+            # has not settled (see ExchangeConfig.stable_index_stop). After a
+            # rejected step w is x_k itself, measured on P_k linearised at
+            # x_k, and the next P_k would be the same problem from the same
+            # point; w is never a point along the rejected step.
+            how = ("the solved P_k's step raised the merit, x_k kept" if not ls.accepted
+                   else "conditions 2-4 met")
             return ExchangeOutcome(PlanStatus.SUCCESS, w, index, history,
-                                   "converged: index set stable, conditions 2-4 met")
+                                   f"converged: index set stable, {how}")
     last = "; ".join(history[-1].failures if history else [])
     if history and not history[-1].inner_success and last_infeasible:
         return ExchangeOutcome(PlanStatus.INFEASIBLE, w, index, history,

@@ -105,8 +105,11 @@ def test_backtracking_shrinks_until_decrease():
     assert res.accepted
     assert res.alpha == pytest.approx(0.8**3)
     assert calls[:4] == pytest.approx([1.0, 0.8, 0.64, 0.512])
-    fail = sip.backtracking(lambda a: 1.0, 0.0, shrink=0.5, max_steps=3)
-    assert not fail.accepted and fail.alpha == pytest.approx(0.125) and fail.steps == 3
+    tried = []
+    fail = sip.backtracking(lambda a: tried.append(a) or 1.0, 0.0, shrink=0.5, max_steps=3)
+    # Every trial step raises the merit: no step is taken (Alg. 4.1 line 15).
+    assert tried == pytest.approx([1.0, 0.5, 0.25, 0.125])
+    assert not fail.accepted and fail.alpha == 0.0 and fail.steps == 3 and fail.merit == 0.0
 
 
 def test_convergence_conditions_each_can_fail():
@@ -126,8 +129,10 @@ class _FakeProblem:
 
     n_steps = 2
 
-    def __init__(self, *, step=1.0, balance=0.0, success=True, infeasible=False):
+    def __init__(self, *, step=1.0, balance=0.0, success=True, infeasible=False,
+                 uphill=False):
         self.step, self.balance = step, balance
+        self.uphill = uphill  # every step away from the start raises the merit
         self.success, self.infeasible = success, infeasible
         self.builds = 0
 
@@ -156,7 +161,7 @@ class _FakeProblem:
         return (1 - alpha) * w0 + alpha * w1
 
     def violation(self, w):
-        return np.zeros(1)
+        return np.abs(w[:1]) if self.uphill else np.zeros(1)
 
     def objective(self, w):
         return 0.0
@@ -203,3 +208,32 @@ def test_exchange_reports_balance_failures_and_infeasibility_as_statuses():
     early = sip.exchange(_FakeProblem(success=False, infeasible=True), _no_new_points,
                          sip.ExchangeConfig(max_outer=3, stop_on_infeasible=True))
     assert early.status is sip.PlanStatus.INFEASIBLE and not early.history
+
+
+def test_rejected_line_search_keeps_the_iterate_and_is_not_convergence():
+    # The inner solution raises the merit at every trial step: the iterate must
+    # stay put, and alpha = 0 must not pass condition 1 (step norm 0).
+    out = sip.exchange(_FakeProblem(step=0.0, uphill=True), _no_new_points,
+                       sip.ExchangeConfig(max_outer=3, stable_index_stop=False))
+    assert out.status is sip.PlanStatus.NOT_CONVERGED
+    assert np.array_equal(out.w, np.zeros(1))
+    assert all(h.alpha == 0.0 and not h.accepted for h in out.history)
+    assert all(h.failures and h.failures[0].startswith("line search") for h in out.history)
+
+
+def test_stable_index_stop_after_a_rejected_step_keeps_the_iterate():
+    # Index set stable, inner solve successful, conditions 2-4 met: after a
+    # rejected step the stop returns x_k itself, never a point along the step.
+    rejected = sip.exchange(_FakeProblem(step=1.0, uphill=True), _no_new_points,
+                            sip.ExchangeConfig(max_outer=4))
+    assert rejected.status is sip.PlanStatus.SUCCESS and len(rejected.history) == 1
+    assert np.array_equal(rejected.w, np.zeros(1)) and "raised the merit" in rejected.message
+    # A failed inner solve whose step is rejected is no reason to stop.
+    failed = sip.exchange(_FakeProblem(step=1.0, uphill=True, success=False), _no_new_points,
+                          sip.ExchangeConfig(max_outer=4))
+    assert failed.status is sip.PlanStatus.NOT_CONVERGED and len(failed.history) == 4
+    assert np.array_equal(failed.w, np.zeros(1))
+    accepted = sip.exchange(_FakeProblem(step=1.0), _no_new_points,
+                            sip.ExchangeConfig(max_outer=4))
+    assert accepted.status is sip.PlanStatus.SUCCESS and len(accepted.history) == 1
+    assert np.array_equal(accepted.w, np.ones(1))
