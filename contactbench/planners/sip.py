@@ -275,6 +275,12 @@ class ConvergenceTerms:
     balance: float  # sum over steps of |s|
     n_steps: int  # T
     penetration: float  # sum over steps of |min(g*, 0)| on the full geometry
+    # The complementarity relaxation P_k was built with, and the one the
+    # schedule ends at (thesis ch. 3: relax, then drive down). Condition 2
+    # bounds the gap summed over all pairs, so a solution of a P_k that is
+    # still relaxed can pass it with single pairs far above the final bound.
+    relaxation: float = 0.0
+    relaxation_final: float = 0.0
 
 
 def convergence_failures(c: ConvergenceTerms, tol: Tolerances) -> list[str]:
@@ -288,6 +294,9 @@ def convergence_failures(c: ConvergenceTerms, tol: Tolerances) -> list[str]:
         fails.append(f"balance {c.balance:.3g} > {tol.balance * c.n_steps:.3g}")
     if not c.penetration < tol.penetration * c.n_steps:
         fails.append(f"penetration {c.penetration:.3g} >= {tol.penetration * c.n_steps:.3g}")
+    if c.relaxation > c.relaxation_final:
+        fails.append(f"relaxation {c.relaxation:.3g} not yet at its final "
+                     f"{c.relaxation_final:.3g}")
     return fails
 
 

@@ -35,7 +35,8 @@ IPOPT than differentiating the grid interpolant (measured: 0.4 s against
 checker use the true SDF.
 
 The relaxation tau follows tau_k = max(tau_0 rho^k, tau_min) (thesis ch. 3:
-relax, then drive down; STOCS-3D keeps tau_min = 1e-4 fixed). The result is
+relax, then drive down; STOCS-3D keeps tau_min = 1e-4 fixed); the exchange
+does not stop before tau_k has reached tau_min. The result is
 re-checked on the full geometry by :mod:`contactbench.planners.stocs_check`;
 only a passing check is a SUCCESS.
 """
@@ -209,7 +210,11 @@ class CheckTolerances:
     penetration_m: deepest penetration of any cloud point (1 mm);
     balance: per-knot net wrench residual (0.01 N and N m);
     cone: friction-cone excess |f_t| - mu f_n (N);
-    complementarity: sum of f_n * max(phi, 0) per knot (N m);
+    complementarity: mean of f_n * max(phi, 0) over each knot's index points
+    (N m), true SDF: condition 2 of section 4.3.2 (|z|^T |g| <= eps_gap n_cc)
+    per knot with the thesis' eps_gap = 1e-4 (ch. 5's values; STOCS-3D's
+    relaxation bound). Chapter 3's 1e-2 N m was IPCC's bound on a whole
+    grasp; as a per-knot sum it let a point 1 mm off the surface carry 10 N;
     integration: backward-Euler residual between knots (m, rad).
     Start and goal are checked against the problem's own tolerances.
     """
@@ -217,7 +222,7 @@ class CheckTolerances:
     penetration_m: float = 1e-3
     balance: float = 1e-2
     cone: float = 1e-3
-    complementarity: float = 1e-2
+    complementarity: float = 1e-4
     integration: float = 1e-6
 
 
@@ -539,7 +544,7 @@ class StocsNLP:
             g=ca.Function("g", [w], [gv]),
             comp=ca.Function("comp", [w], [ca.vertcat(*comp) if comp else ca.SX.zeros(0)]),
             balance=ca.Function("bal", [w], [ca.vertcat(*balance)]),
-            n_cc=len(comp), index=index.copy())
+            n_cc=len(comp), index=index.copy(), tau=tau)
 
     def _ipopt(self, max_iter: int, time_left: float) -> dict:
         return {"ipopt.print_level": 5 if self.cfg.verbose else 0, "print_time": False,
@@ -655,7 +660,8 @@ class StocsNLP:
         return sip.ConvergenceTerms(step_norm=step_norm, n_xz=len(w),
                                     comp_gap=float(np.abs(comp).sum()), n_cc=b["n_cc"],
                                     balance=float(np.abs(bal).sum()), n_steps=self.n_steps,
-                                    penetration=float(pen))
+                                    penetration=float(pen), relaxation=b["tau"],
+                                    relaxation_final=self.cfg.complementarity.tau_min)
 
     # -- output ----------------------------------------------------------------------
     def trajectory(self, w: np.ndarray) -> StocsTrajectory:

@@ -115,7 +115,9 @@ def check_trajectory(problem: StocsProblem, traj: StocsTrajectory,
             torque = torque + np.cross(pw - com_w, f).sum(axis=0)
             cone.append(_cone_excess(f, nrm, p.mu_env).max())
             fn = np.einsum("ij,ij->i", f, nrm)
-            comp.append(float(np.sum(np.maximum(fn, 0) * np.maximum(phi, 0))))
+            # Condition 2 of section 4.3.2 per knot: |z|^T |g| <= eps_gap * n_cc,
+            # i.e. the mean f_n * phi over the knot's index points.
+            comp.append(float(np.mean(np.maximum(fn, 0) * np.maximum(phi, 0))))
             v_pt = traj.linear_velocity[t] + np.cross(traj.angular_velocity[t], pw - pos)
             v_tan = v_pt - np.einsum("ij,ij->i", v_pt, nrm)[:, None] * nrm
             f_tan = f - fn[:, None] * nrm

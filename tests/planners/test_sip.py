@@ -118,7 +118,8 @@ def test_convergence_conditions_each_can_fail():
     tol = sip.Tolerances()
     assert sip.convergence_failures(ok, tol) == []
     for field, value, word in [("step_norm", 1.0, "step"), ("comp_gap", 1.0, "complement"),
-                               ("balance", 1.0, "balance"), ("penetration", 1e-2, "penet")]:
+                               ("balance", 1.0, "balance"), ("penetration", 1e-2, "penet"),
+                               ("relaxation", 1e-3, "relaxation")]:
         bad = dataclasses.replace(ok, **{field: value})
         fails = sip.convergence_failures(bad, tol)
         assert len(fails) == 1 and fails[0].startswith(word)

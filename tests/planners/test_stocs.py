@@ -109,6 +109,22 @@ def test_checker_rejects_friction_outside_the_cone(cube_result):
     assert any(f.startswith("friction cone") for f in rep.failures)
 
 
+def test_checker_rejects_force_at_points_off_the_floor(cube_result):
+    # The thesis' epsilon_gap (section 4.3.2, 1e-4 N m per pair on average):
+    # the supporting points of a knot lifted 2 mm off the floor keep their
+    # forces (f_n * phi about 5e-4 N m each), which the former 1e-2 N m
+    # per-knot sum passed.
+    prob, res = cube_result
+    t = 3
+    assert res.trajectory.contact_forces[t][:, 2].sum() > 0.5
+    poses = res.trajectory.poses.copy()
+    poses[t, 2] += 2e-3
+    rep = check_trajectory(prob, dataclasses.replace(res.trajectory, poses=poses))
+    assert 2e-4 < rep.complementarity_gap < 1e-2
+    assert any(f.startswith("complementarity") for f in rep.failures)
+    assert check_trajectory(prob, res.trajectory).passed
+
+
 def test_checker_rejects_a_missed_goal(cube_result):
     prob, res = cube_result
     short = dataclasses.replace(prob, goal=np.array([0, 0.05, 0, 0, 0, 0, 1.0]))
