@@ -51,7 +51,7 @@ from contactbench.planners.stocs import ManipulatorContact, StocsConfig, StocsPr
 DEFAULT_TASKS_FILE = Path(__file__).with_name("stocs_tasks.yaml")
 ORACLES = ("mvo", "tamvo", "tamvo+sd", "tamvo+ts", "tamvo+sd+ts")
 """The oracle variants of thesis Figs. 4.7 / 4.8 (see :meth:`OracleConfig.named`)."""
-SETTLE_MODES = ("never", "always", "fallback")
+SETTLE_MODES = ("never", "always", "fallback", "rest")
 TABLES = ("4.1", "4.2")
 
 __all__ = [
@@ -70,6 +70,7 @@ __all__ = [
     "run_task",
     "run_tasks",
     "select_tasks",
+    "rest_pose_planar",
     "settle_pose",
     "summarise_oracles",
 ]
@@ -172,7 +173,8 @@ class StocsTask:
         ``"always"``: lower (or raise) start and goal along z until the
         object touches the support below; ``"fallback"``: only when a
         stand-in replaces a mesh (the poses were measured on the real one);
-        ``"never"``.
+        ``"rest"`` (planar only): also turn theta until the object rests
+        (:func:`rest_pose_planar`); ``"never"``.
     contact_points, contact_normals
         (K, 3) manipulator patch, object frame, normals pointing inward.
     mu_env, mu_mnp, mass
@@ -279,7 +281,13 @@ class StocsTask:
         com, inertia = self._mass_properties(obj)
         start, goal = np.asarray(self.start, float), np.asarray(self.goal, float)
         replaced = obj_ref is not self.object.mesh or env_ref is not self.environment.mesh
-        if self.settle == "always" or (self.settle == "fallback" and replaced):
+        if self.settle == "rest":
+            if not self.planar:
+                raise ValueError(f"task {self.name!r}: settle 'rest' is for planar tasks; pass "
+                                 "'always', 'fallback' or 'never'")
+            start = rest_pose_planar(cloud.points, sdf, start, com)
+            goal = rest_pose_planar(cloud.points, sdf, goal, com)
+        elif self.settle == "always" or (self.settle == "fallback" and replaced):
             start = settle_pose(cloud.points, sdf, start, self.planar)
             goal = settle_pose(cloud.points, sdf, goal, self.planar)
         problem = StocsProblem(
@@ -349,6 +357,49 @@ def settle_pose(points: np.ndarray, sdf: SDFGrid, pose: np.ndarray, planar: bool
             break
         p[zi] -= d
     return p
+
+
+def rest_pose_planar(points: np.ndarray, sdf: SDFGrid, pose: np.ndarray, com: np.ndarray,
+                     *, span: float = 0.35, step: float = 2e-3) -> np.ndarray:
+    """The resting planar pose nearest ``pose``: dropped (as :func:`settle_pose`) and rocked.
+
+    :func:`settle_pose` only lowers the object until one point touches; on
+    uneven ground that single support can lie beside the COM, and no
+    push-only contact holds such a pose at rest (v_0 = 0 in eq. 4.6), so
+    P_k is infeasible at t = 0. Here theta also changes: starting from the
+    given theta, it walks downhill in the settled COM height (minimum
+    potential energy, the pose the object rocks into) on a ``step`` grid
+    within +/- ``span`` rad, x kept.
+
+    Parameters
+    ----------
+    points : (N, 3) float64, object frame, y = 0
+    pose : (3,) [x, z, theta]
+    com : (3,) object frame
+
+    Returns
+    -------
+    (3,) float64
+    """
+    p0 = np.asarray(pose, dtype=float)
+    n = int(round(span / step))
+
+    def settled(i: int) -> tuple[float, np.ndarray]:
+        p = settle_pose(points, sdf, np.array([p0[0], p0[1], p0[2] + i * step]), planar=True)
+        se3 = xz_to_se3(p)
+        return float((quat_to_matrix(se3[3:]) @ com + se3[:3])[2]), p
+
+    best_h, best = settled(0)
+    for direction in (-1, 1):
+        h, p, i = best_h, best, 0
+        while abs(i + direction) <= n:
+            h_next, p_next = settled(i + direction)
+            if h_next >= h:
+                break
+            h, p, i = h_next, p_next, i + direction
+        if h < best_h:
+            best_h, best = h, p
+    return best
 
 
 # -- loading and validation -----------------------------------------------------------------

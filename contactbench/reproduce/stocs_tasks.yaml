@@ -6,7 +6,8 @@
 # the mesh at uniform density and scaled to the mass (and com from the mesh when com is left
 # out). oracle: d_min = duplicate radius (STOCS-3D add_threshold), d_max = activity threshold
 # (STOCS-3D active_threshold). settle: "always" / "fallback" (only when a stand-in is used) /
-# "never": move start and goal along z until the object touches the support below.
+# "never": move start and goal along z until the object touches the support below; "rest"
+# (planar): also turn theta to the nearest resting pose.
 # Mesh entries: an asset name, or {asset, scale, pose: {translation, rotation}, resolution_m};
 # "stocs3d:<name>" meshes are read from --assets-dir / $CONTACTBENCH_ASSETS_DIR, else the
 # fallback (a procedural stand-in in the same frame) is used.
@@ -34,7 +35,10 @@ tasks:
       bounds: [[-0.3, -0.01, -0.04], [0.3, 0.01, 0.25]]
     start: [-0.08, 0.0, 0.0]
     goal: [0.08, 0.0, 0.0]
-    settle: always
+    # "rest", not "always": dropped flat at x = -0.08 the square touches the terrain with its
+    # left corner only, 3 cm beside the COM, and the push-only contact on its left face cannot
+    # hold that (measured: P_0 locally infeasible, torque residual 0.024 N m at t = 0).
+    settle: rest
     manipulator_contact:
       points: [[-0.03, 0.0, 0.04], [-0.03, 0.0, 0.025]]
       normals: [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]

@@ -270,6 +270,29 @@ def test_settle_and_mass_properties_from_the_mesh(tasks):
     assert moved.inertia[0, 0] == pytest.approx(0.1 * 0.05**2 / 6 + 0.1 * 0.01**2)
 
 
+def test_rest_settle_turns_a_planar_object_onto_supports_either_side_of_its_com(tasks):
+    t = tasks["uneven_dented_push"]
+    assert t.settle == "rest"
+    prob = t.to_problem()
+    flat = dataclasses.replace(t, settle="always").to_problem()
+    assert flat.start[2] == 0.0 and prob.start[2] != 0.0
+    for pose in (prob.start, prob.goal):
+        se3 = prob.se3(pose)
+        world = stocs.quat_to_matrix(se3[3:])
+        pw = prob.cloud.points @ world.T + se3[:3]
+        touching = pw[prob.env_sdf.value(pw) < 3e-4]
+        com_x = (world @ prob.com + se3[:3])[0]
+        # Resting, not balanced on one point: supports left and right of the COM.
+        assert touching[:, 0].min() < com_x < touching[:, 0].max()
+        assert abs(prob.env_sdf.value(pw).min()) < 1e-5
+    # Dropped flat, the start rests on one corner beside the COM.
+    se3 = flat.se3(flat.start)
+    pw = flat.cloud.points + se3[:3]
+    assert pw[flat.env_sdf.value(pw) < 3e-4][:, 0].max() < se3[0] - 0.02
+    with pytest.raises(ValueError, match="planar"):
+        dataclasses.replace(tasks["plane_box_push"], settle="rest").to_problem()
+
+
 def test_planar_peg_problem(tasks):
     t = tasks["tilted_hole_peg_insert"]
     prob = t.to_problem()
