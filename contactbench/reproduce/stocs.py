@@ -44,7 +44,12 @@ from contactbench.geometry import build_sdf, closest_points, get_mesh, surface_p
 from contactbench.geometry.assets import ASSETS_DIR_ENV
 from contactbench.geometry.pointcloud import planar_contour
 from contactbench.geometry.sdf import SDFGrid
-from contactbench.geometry.transforms import quat_to_matrix, xz_to_se3
+from contactbench.geometry.transforms import (
+    quat_multiply,
+    quat_to_matrix,
+    rotvec_to_quat,
+    xz_to_se3,
+)
 from contactbench.planners import sip
 from contactbench.planners.stocs import ManipulatorContact, StocsConfig, StocsProblem, plan
 
@@ -70,6 +75,7 @@ __all__ = [
     "run_task",
     "run_tasks",
     "select_tasks",
+    "rest_pose",
     "rest_pose_planar",
     "settle_pose",
     "summarise_oracles",
@@ -173,8 +179,8 @@ class StocsTask:
         ``"always"``: lower (or raise) start and goal along z until the
         object touches the support below; ``"fallback"``: only when a
         stand-in replaces a mesh (the poses were measured on the real one);
-        ``"rest"`` (planar only): also turn theta until the object rests
-        (:func:`rest_pose_planar`); ``"never"``.
+        ``"rest"``: also tilt it until it rests (:func:`rest_pose_planar`,
+        :func:`rest_pose`); ``"never"``.
     contact_points, contact_normals
         (K, 3) manipulator patch, object frame, normals pointing inward.
     mu_env, mu_mnp, mass
@@ -282,11 +288,9 @@ class StocsTask:
         start, goal = np.asarray(self.start, float), np.asarray(self.goal, float)
         replaced = obj_ref is not self.object.mesh or env_ref is not self.environment.mesh
         if self.settle == "rest":
-            if not self.planar:
-                raise ValueError(f"task {self.name!r}: settle 'rest' is for planar tasks; pass "
-                                 "'always', 'fallback' or 'never'")
-            start = rest_pose_planar(cloud.points, sdf, start, com)
-            goal = rest_pose_planar(cloud.points, sdf, goal, com)
+            rest = rest_pose_planar if self.planar else rest_pose
+            start = rest(cloud.points, sdf, start, com)
+            goal = rest(cloud.points, sdf, goal, com)
         elif self.settle == "always" or (self.settle == "fallback" and replaced):
             start = settle_pose(cloud.points, sdf, start, self.planar)
             goal = settle_pose(cloud.points, sdf, goal, self.planar)
@@ -399,6 +403,55 @@ def rest_pose_planar(points: np.ndarray, sdf: SDFGrid, pose: np.ndarray, com: np
             h, p, i = h_next, p_next, i + direction
         if h < best_h:
             best_h, best = h, p
+    return best
+
+
+def rest_pose(points: np.ndarray, sdf: SDFGrid, pose: np.ndarray, com: np.ndarray,
+              *, steps: Sequence[float] = (0.04, 0.01, 2e-3), span: float = 0.8,
+              ) -> np.ndarray:
+    """The 3-D counterpart of :func:`rest_pose_planar`: dropped and rocked to rest.
+
+    Tilts about the world x and y axes through the COM (the COM's x, y are
+    kept), each candidate dropped with :func:`settle_pose`, and a pattern
+    search walks downhill in the settled COM height with the step sizes
+    ``steps`` (rad), in all at most ``span`` rad from ``pose`` per axis.
+
+    Parameters
+    ----------
+    points : (N, 3) float64, object frame
+    pose : (7,) [x, y, z, qx, qy, qz, qw]
+    com : (3,) object frame
+
+    Returns
+    -------
+    (7,) float64
+    """
+    p0 = np.asarray(pose, dtype=float)
+    rot0 = quat_to_matrix(p0[3:])
+    com_w = rot0 @ com + p0[:3]
+
+    def settled(a: np.ndarray) -> tuple[float, np.ndarray]:
+        dq = rotvec_to_quat(np.array([a[0], a[1], 0.0]))
+        q = quat_multiply(dq, p0[3:])
+        rot = quat_to_matrix(q)
+        p = settle_pose(points, sdf, np.concatenate([com_w - rot @ com, q]))
+        return float((rot @ com + p[:3])[2]), p
+
+    a = np.zeros(2)
+    best_h, best = settled(a)
+    for h_step in steps:
+        moved = True
+        while moved:
+            moved = False
+            for axis in (0, 1):
+                for sign in (-1.0, 1.0):
+                    trial = a.copy()
+                    trial[axis] += sign * h_step
+                    if abs(trial[axis]) > span:
+                        continue
+                    h, p = settled(trial)
+                    if h < best_h - 1e-9:
+                        a, best_h, best, moved = trial, h, p, True
     return best
 
 

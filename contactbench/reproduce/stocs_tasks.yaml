@@ -251,7 +251,10 @@ tasks:
       bounds: [[0.2, 0.1, -0.04], [0.8, 0.9, 0.35]]
     start: [0.5, 0.4, 0.0, 0.0, 0.0, 0.0, 1.0]
     goal: [0.5, 0.5, 0.09544157, -0.82665503, 0.01, 0.01, 0.56253129]
-    settle: always
+    # "rest", not "always": dropped in the cfg's goal orientation our stand-in lies on its
+    # back on a patch 5 cm beside its COM (y 0.63 against 0.58), which no push on the head
+    # holds at rest (measured: P_k locally infeasible, balance 0.1-1.3 after 9 iterations).
+    settle: rest
     manipulator_contact:
       points: [[0.008, 0.0, 0.1894], [-0.004, 0.007, 0.1893], [-0.004, -0.007, 0.1893]]
       normals: [[-0.1381, 0.0, -0.9904], [0.0689, -0.1629, -0.9842], [0.0689, 0.1629, -0.9842]]

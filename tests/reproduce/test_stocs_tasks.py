@@ -289,8 +289,19 @@ def test_rest_settle_turns_a_planar_object_onto_supports_either_side_of_its_com(
     se3 = flat.se3(flat.start)
     pw = flat.cloud.points + se3[:3]
     assert pw[flat.env_sdf.value(pw) < 3e-4][:, 0].max() < se3[0] - 0.02
-    with pytest.raises(ValueError, match="planar"):
-        dataclasses.replace(tasks["plane_box_push"], settle="rest").to_problem()
+
+
+def test_rest_settle_rocks_a_tilted_box_flat(tasks):
+    # 3-D: a cube balanced on an edge (tilted 0.3 rad about x) rocks down onto its face.
+    q = [np.sin(0.15), 0.0, 0.0, np.cos(0.15)]
+    t = dataclasses.replace(tasks["plane_box_push"], settle="rest",
+                            start=(0.5, 0.5, 0.02, *q), goal=(0.5, 0.7, 0.02, *q))
+    prob = t.to_problem()
+    for pose in (prob.start, prob.goal):
+        angle = 2 * np.arccos(min(abs(pose[6]), 1.0))
+        assert angle < 5e-3  # flat to the search's last step (2e-3 rad per axis)
+        d = closest_points(prob.cloud.points, prob.env_sdf, pose[None]).distance
+        assert abs(d[0]) < 1e-5
 
 
 def test_planar_peg_problem(tasks):
