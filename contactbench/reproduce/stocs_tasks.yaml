@@ -228,6 +228,11 @@ tasks:
     knots: 11
     dt: 0.1
     dynamics: quasi_dynamic
+    # STOCS-3D cfg/plane_shoe.py: initial_pose_relaxation = goal_pose_relaxation = 1e-2 (the
+    # thesis gives none; 1e-3 was the default here). Measured with 1e-3: NOT_CONVERGED after 20
+    # iterations, 1.48 mm penetration; with 1e-2: converged in 8 iterations, checker passed.
+    start_tol: 0.01
+    goal_tol: 0.01
     oracle: {d_min: 0.005, d_max: 0.01}
     thesis: {points: 17890, outer_iters: 5, index_points: 4.2, time_s: 92.41}
     source: "[facts] plane_shoe"
