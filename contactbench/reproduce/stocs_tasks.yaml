@@ -6,7 +6,8 @@
 # the mesh at uniform density and scaled to the mass (and com from the mesh when com is left
 # out). oracle: d_min = duplicate radius (STOCS-3D add_threshold), d_max = activity threshold
 # (STOCS-3D active_threshold). settle: "always" / "fallback" (only when a stand-in is used) /
-# "never": move start and goal along z until the object touches the support below.
+# "never": move start and goal along z until the object touches the support below; "rest"
+# (planar): also turn theta to the nearest resting pose.
 # Mesh entries: an asset name, or {asset, scale, pose: {translation, rotation}, resolution_m};
 # "stocs3d:<name>" meshes are read from --assets-dir / $CONTACTBENCH_ASSETS_DIR, else the
 # fallback (a procedural stand-in in the same frame) is used.
@@ -34,7 +35,10 @@ tasks:
       bounds: [[-0.3, -0.01, -0.04], [0.3, 0.01, 0.25]]
     start: [-0.08, 0.0, 0.0]
     goal: [0.08, 0.0, 0.0]
-    settle: always
+    # "rest", not "always": dropped flat at x = -0.08 the square touches the terrain with its
+    # left corner only, 3 cm beside the COM, and the push-only contact on its left face cannot
+    # hold that (measured: P_0 locally infeasible, torque residual 0.024 N m at t = 0).
+    settle: rest
     manipulator_contact:
       points: [[-0.03, 0.0, 0.04], [-0.03, 0.0, 0.025]]
       normals: [[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]
@@ -224,6 +228,11 @@ tasks:
     knots: 11
     dt: 0.1
     dynamics: quasi_dynamic
+    # STOCS-3D cfg/plane_shoe.py: initial_pose_relaxation = goal_pose_relaxation = 1e-2 (the
+    # thesis gives none; 1e-3 was the default here). Measured with 1e-3: NOT_CONVERGED after 20
+    # iterations, 1.48 mm penetration; with 1e-2: converged in 8 iterations, checker passed.
+    start_tol: 0.01
+    goal_tol: 0.01
     oracle: {d_min: 0.005, d_max: 0.01}
     thesis: {points: 17890, outer_iters: 5, index_points: 4.2, time_s: 92.41}
     source: "[facts] plane_shoe"
@@ -247,7 +256,10 @@ tasks:
       bounds: [[0.2, 0.1, -0.04], [0.8, 0.9, 0.35]]
     start: [0.5, 0.4, 0.0, 0.0, 0.0, 0.0, 1.0]
     goal: [0.5, 0.5, 0.09544157, -0.82665503, 0.01, 0.01, 0.56253129]
-    settle: always
+    # "rest", not "always": dropped in the cfg's goal orientation our stand-in lies on its
+    # back on a patch 5 cm beside its COM (y 0.63 against 0.58), which no push on the head
+    # holds at rest (measured: P_k locally infeasible, balance 0.1-1.3 after 9 iterations).
+    settle: rest
     manipulator_contact:
       points: [[0.008, 0.0, 0.1894], [-0.004, 0.007, 0.1893], [-0.004, -0.007, 0.1893]]
       normals: [[-0.1381, 0.0, -0.9904], [0.0689, -0.1629, -0.9842], [0.0689, 0.1629, -0.9842]]
