@@ -71,12 +71,12 @@ __all__ = [
     "oracle_matrix_table",
     "oracle_summary_table",
     "planar_contour",
+    "rest_pose",
+    "rest_pose_planar",
     "results_table",
     "run_task",
     "run_tasks",
     "select_tasks",
-    "rest_pose",
-    "rest_pose_planar",
     "settle_pose",
     "summarise_oracles",
 ]
@@ -386,7 +386,7 @@ def rest_pose_planar(points: np.ndarray, sdf: SDFGrid, pose: np.ndarray, com: np
     (3,) float64
     """
     p0 = np.asarray(pose, dtype=float)
-    n = int(round(span / step))
+    n = round(span / step)
 
     def settled(i: int) -> tuple[float, np.ndarray]:
         p = settle_pose(points, sdf, np.array([p0[0], p0[1], p0[2] + i * step]), planar=True)
