@@ -102,15 +102,31 @@ def run_episode(env: gym.Env, policy: Policy, seed: int) -> EpisodeResult:
 
 def make_env(env_id: str, policy: Policy, split: str, perturbation: str,
              env_kwargs: dict[str, Any] | None = None) -> gym.Env:
-    """The env ``policy`` expects: its observation preset and action mode."""
+    """The env ``policy`` expects: its observation preset, action mode and env kwargs.
+
+    A policy may carry ``env_kwargs`` (a trained one: those of its training
+    run, such as ``action_scale``); they are merged with ``env_kwargs``, and
+    a key given both ways with different values is refused, since the policy
+    would otherwise be scored on an env it was not trained for.
+    """
     if env_id not in REGISTRY:
         raise ValueError(f"unknown env id {env_id!r}; registered: {sorted(REGISTRY)} "
                          "(`contactbench envs` lists them)")
     check_choice("split", split, SPLITS)
     check_choice("perturbation", perturbation, PERTURBATIONS)
+    kwargs = dict(getattr(policy, "env_kwargs", None) or {})
+    for k, v in (env_kwargs or {}).items():
+        if k in kwargs and _plain(kwargs[k]) != _plain(v):
+            raise ValueError(f"env kwarg {k!r}: the policy was trained with {kwargs[k]!r}, "
+                             f"got {v!r}; leave it out to use the policy's")
+        kwargs[k] = v
     return gym.make(env_id, split=split, perturbation=perturbation,
-                    obs_features=policy.obs_features, action_mode=policy.action_mode,
-                    **(env_kwargs or {}))
+                    obs_features=policy.obs_features, action_mode=policy.action_mode, **kwargs)
+
+
+def _plain(v: Any) -> Any:
+    """Tuples and lists compare alike (a run's config.json stores tuples as lists)."""
+    return [_plain(x) for x in v] if isinstance(v, (list, tuple)) else v
 
 
 def summarize(episodes: Sequence[EpisodeResult]) -> dict[str, Any]:

@@ -541,6 +541,8 @@ class TrainedPolicy:
     name: str
     obs_features: str
     action_mode: str
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    """The env kwargs it was trained with (e.g. ``action_scale``); ``eval`` uses them."""
 
     def reset(self) -> None:
         self.actor.reset()
@@ -575,7 +577,7 @@ def load_trained(directory: str | Path, checkpoint: str | Path | None = None) ->
     actor.load_state_dict(state["alg"]["actor_state_dict"])
     actor.eval()
     return TrainedPolicy(actor, manifest.get("name", method.name), method.obs_features,
-                         method.action_mode)
+                         method.action_mode, dict(raw.get("env_kwargs", {})))
 
 
 def _ppo_from_json(d: dict[str, Any]) -> PPOConfig:

@@ -160,3 +160,21 @@ def test_sim_aware_update_zeroes_dropped_advantages():
     adv = storage.advantages[..., 0]
     assert torch.all(adv[drop] == 0)
     assert torch.all(adv[~drop] != 0)
+
+
+def test_a_trained_policy_carries_its_env_kwargs_into_eval(trained):
+    from contactbench.evaluation import make_env
+
+    d, _ = trained["rrl"]
+    policy = load_policy(d)
+    assert policy.env_kwargs == {"geometries": ["rect_12"]}
+    env = make_env("contactbench/Insert-v0", policy, "train", "narrow")
+    assert env.unwrapped.geometries == ("rect_12",)  # not every geometry, the default
+    env.close()
+    env = make_env("contactbench/Insert-v0", policy, "train", "narrow",
+                   {"geometries": ("rect_12",), "action_scale": [0.01] * 3 + [0.1] * 3})
+    assert env.unwrapped.action_scale[0] == 0.01
+    env.close()
+    with pytest.raises(ValueError, match="trained with"):
+        make_env("contactbench/Insert-v0", policy, "train", "narrow",
+                 {"geometries": ("round_8",)})
