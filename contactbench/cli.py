@@ -327,6 +327,9 @@ def train_cmd(
     = None,
     perturbation: Annotated[str, typer.Option(help="Training perturbation (Table 7.5).")]
     = "narrow",
+    env_kwargs: Annotated[str | None, typer.Option(
+        help='Extra env keyword arguments as JSON, e.g. \'{"action_scale": [0.01, 0.01, 0.01, '
+             '0.1, 0.1, 0.1]}\'; recorded in config.json, and eval uses them.')] = None,
 ) -> None:
     """Train a baseline with PPO; writes checkpoints, config.json, curve.csv and curve.png."""
     from rich.progress import (
@@ -338,11 +341,13 @@ def train_cmd(
         TimeRemainingColumn,
     )
 
+    from contactbench.datasets.cli import parse_env_kwargs
     from contactbench.policies.ppo import Trainer, make_config
 
     _env_ids(env_id)
     try:
-        cfg = make_config(env_id, method, budget, seed, perturbation=perturbation)
+        cfg = make_config(env_id, method, budget, seed, perturbation=perturbation,
+                          env_kwargs=parse_env_kwargs(env_kwargs))
     except ValueError as exc:
         _fail(str(exc))
     out = out or Path("runs") / env_id.split("/")[-1] / f"{method}-{budget}-s{seed}"

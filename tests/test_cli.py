@@ -105,3 +105,23 @@ def test_throughput_turns_do_not_change_the_rollout():
     assert np.array_equal(chunked.env.unwrapped.command_pose, whole.env.unwrapped.command_pose)
     chunked.env.close()
     whole.env.close()
+
+
+def test_train_records_env_kwargs_and_eval_uses_them(tmp_path):
+    run = tmp_path / "run"
+    kwargs = {"geometries": ["rect_12"], "action_scale": [0.01] * 3 + [0.1] * 3}
+    res = runner.invoke(app, ["train", "--env", "contactbench/Insert-v0", "--method", "rrl",
+                              "--budget", "smoke", "--out", str(run),
+                              "--env-kwargs", json.dumps(kwargs)])
+    assert res.exit_code == 0, res.output
+    assert json.loads((run / "config.json").read_text())["env_kwargs"] == kwargs
+    out = tmp_path / "r.json"
+    res = runner.invoke(app, ["eval", "--env", "contactbench/Insert-v0", "--policy", str(run),
+                              "--episodes", "1", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    spec = json.loads(out.read_text())["env_spec"]["kwargs"]
+    assert list(spec["action_scale"]) == kwargs["action_scale"]
+    res = runner.invoke(app, ["train", "--env", "contactbench/Insert-v0", "--method", "rrl",
+                              "--budget", "smoke", "--out", str(tmp_path / "bad"),
+                              "--env-kwargs", "[1, 2]"])
+    assert res.exit_code == 2 and "JSON object" in res.output

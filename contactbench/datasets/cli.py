@@ -26,6 +26,20 @@ def _fail(message: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
+def parse_env_kwargs(text: str | None) -> dict:
+    """``--env-kwargs`` JSON -> a dict ({} for None); ValueError says what to pass."""
+    if not text:
+        return {}
+    try:
+        kwargs = json.loads(text)
+    except ValueError as exc:
+        raise ValueError(f"--env-kwargs must be a JSON object: {exc}") from None
+    if not isinstance(kwargs, dict):
+        raise ValueError("--env-kwargs must be a JSON object, e.g. "
+                         f"'{{\"objects\": [\"peg\"]}}'; got {text!r}")
+    return kwargs
+
+
 @dataset_app.command()
 def generate(
     env_id: Annotated[str, typer.Option("--env", help="Env id, e.g. contactbench/Pivot-v0.")],
@@ -51,15 +65,10 @@ def generate(
     from contactbench.datasets.generate import generate as run
     from contactbench.datasets.reader import DatasetError
 
-    kwargs = {}
-    if env_kwargs:
-        try:
-            kwargs = json.loads(env_kwargs)
-        except ValueError as exc:
-            _fail(f"--env-kwargs must be a JSON object: {exc}")
-        if not isinstance(kwargs, dict):
-            _fail(f"--env-kwargs must be a JSON object, e.g. '{{\"objects\": [\"peg\"]}}'; "
-                  f"got {env_kwargs!r}")
+    try:
+        kwargs = parse_env_kwargs(env_kwargs)
+    except ValueError as exc:
+        _fail(str(exc))
     if policy is not None:
         from contactbench.policies import load_policy
 

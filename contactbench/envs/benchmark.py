@@ -72,15 +72,6 @@ class _Timed:
                           self.t_reset / self.resets, self.steps, self.resets)
 
 
-def measure(make: Callable[[], gym.Env], steps: int, seed: int = 0,
-            progress: Callable[[int], None] | None = None) -> Throughput:
-    """Run ``steps`` env steps with seeded uniform random actions and time them."""
-    timed = _Timed(make, seed)
-    timed.run(steps, progress)
-    timed.env.close()
-    return timed.result()
-
-
 def throughput(env_ids: Iterable[str], steps: int = 2000, seed: int = 0,
                reference: bool = True, rounds: int = 4,
                progress: Callable[[str, int], None] | None = None) -> dict:
@@ -159,4 +150,4 @@ def open_loop(env_id: str, seeds: Sequence[int], perturbation: str, split: str =
                                for v in variants]
 
 
-__all__ = ["REFERENCE_ID", "OpenLoopRow", "Throughput", "measure", "open_loop", "throughput"]
+__all__ = ["REFERENCE_ID", "OpenLoopRow", "Throughput", "open_loop", "throughput"]
