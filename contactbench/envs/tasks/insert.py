@@ -325,10 +325,10 @@ class InsertEnv(NominalTaskEnv):
 
     reward_weights: ClassVar[RewardWeights] = RewardWeights(control=1.0, track=0.0,
                                                             d_track=0.0)
-    # Two-direction friction: 43% off a physics step with a grasped peg under
-    # random actions (207 -> 118 us, median of 6 episodes, same process), and
-    # the open loop unchanged (40/40 unperturbed; narrow 19/40 vs 20/40 with
-    # the cone, seeds 0-39). Pivot keeps the cone: without it the sticking
+    # Two-direction friction: a third off a physics step with a grasped peg
+    # under random actions (152 -> 104 us, median of 6 episodes, same
+    # process; benchmarks/insert_friction.py), and the open loop unchanged
+    # (40/40 unperturbed, 19/40 narrow either way, seeds 0-39). Pivot keeps the cone: without it the sticking
     # pusher left the object lying in 2 of 3 episodes (measured).
     default_physics: ClassVar[PhysicsConfig] = PhysicsConfig(cone_friction=False)
 
