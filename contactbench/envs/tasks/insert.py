@@ -328,8 +328,9 @@ class InsertEnv(NominalTaskEnv):
     # Two-direction friction: a third off a physics step with a grasped peg
     # under random actions (152 -> 104 us, median of 6 episodes, same
     # process; benchmarks/insert_friction.py), and the open loop unchanged
-    # (40/40 unperturbed, 19/40 narrow either way, seeds 0-39). Pivot keeps the cone: without it the sticking
-    # pusher left the object lying in 2 of 3 episodes (measured).
+    # (40/40 unperturbed, 19/40 narrow either way, seeds 0-39). Pivot keeps
+    # the cone: without it the sticking pusher left the object lying in 2 of
+    # 3 episodes (measured).
     default_physics: ClassVar[PhysicsConfig] = PhysicsConfig(cone_friction=False)
 
     def __init__(self, *, geometries: Sequence[str] | str = GEOMETRIES,
