@@ -235,6 +235,11 @@ class StocsConfig:
     complementarity: ComplementaritySchedule = field(default_factory=ComplementaritySchedule)
     check: CheckTolerances = field(default_factory=CheckTolerances)
     ipopt_tol: float = 1e-6
+    # IPOPT's barrier update, "adaptive" or "monotone" (Fiacco-McCormick).
+    # Adaptive is the default: with monotone on every task, 5 of the 15
+    # tasks adaptive solves failed (2026-12-15, BENCHMARKS.md); a task file
+    # may choose monotone where it measured better.
+    mu_strategy: str = "adaptive"
     ipopt_extra: dict = field(default_factory=dict)
     # f(q, v, u, z) of eq. 4.7a. STOCS-3D solves a pure feasibility problem
     # (f = 0); with IPOPT that leaves the forces of redundant contacts (and
@@ -244,6 +249,14 @@ class StocsConfig:
     force_weight: float = 1e-2
     velocity_weight: float = 1e-2
     verbose: bool = False
+
+    def __post_init__(self) -> None:
+        if self.mu_strategy not in MU_STRATEGIES:
+            raise ValueError(f"mu_strategy must be one of {', '.join(MU_STRATEGIES)}; got "
+                             f"{self.mu_strategy!r}")
+
+
+MU_STRATEGIES = ("adaptive", "monotone")
 
 
 @dataclass(frozen=True)
@@ -549,7 +562,7 @@ class StocsNLP:
     def _ipopt(self, max_iter: int, time_left: float) -> dict:
         return {"ipopt.print_level": 5 if self.cfg.verbose else 0, "print_time": False,
                 "ipopt.sb": "yes", "ipopt.tol": self.cfg.ipopt_tol,
-                "ipopt.max_iter": max_iter, "ipopt.mu_strategy": "adaptive",
+                "ipopt.max_iter": max_iter, "ipopt.mu_strategy": self.cfg.mu_strategy,
                 **self.cfg.ipopt_extra,
                 "ipopt.max_cpu_time": max(float(time_left), 1.0)}
 
@@ -743,6 +756,7 @@ def plan(problem: StocsProblem, cfg: StocsConfig | None = None,
 
 
 __all__ = [
+    "MU_STRATEGIES",
     "CheckTolerances",
     "ComplementaritySchedule",
     "ManipulatorContact",

@@ -51,7 +51,13 @@ from contactbench.geometry.transforms import (
     xz_to_se3,
 )
 from contactbench.planners import sip
-from contactbench.planners.stocs import ManipulatorContact, StocsConfig, StocsProblem, plan
+from contactbench.planners.stocs import (
+    MU_STRATEGIES,
+    ManipulatorContact,
+    StocsConfig,
+    StocsProblem,
+    plan,
+)
 
 DEFAULT_TASKS_FILE = Path(__file__).with_name("stocs_tasks.yaml")
 ORACLES = ("mvo", "tamvo", "tamvo+sd", "tamvo+ts", "tamvo+sd+ts")
@@ -195,6 +201,8 @@ class StocsTask:
     d_min, d_max
         Oracle duplicate radius (STOCS-3D ``add_threshold``) and activity
         threshold (``active_threshold``), m.
+    mu_strategy
+        IPOPT's barrier update (:attr:`StocsConfig.mu_strategy`).
     thesis
         The thesis' figures for this row.
     stand_in, notes, source
@@ -225,6 +233,7 @@ class StocsTask:
     goal_tol: float = 1e-3
     d_min: float = 1e-3
     d_max: float = 1e-2
+    mu_strategy: str = "adaptive"
     thesis: ThesisFigures = field(default_factory=ThesisFigures)
     stand_in: str = ""
     notes: str = ""
@@ -460,7 +469,8 @@ def rest_pose(points: np.ndarray, sdf: SDFGrid, pose: np.ndarray, com: np.ndarra
 _TASK_FIELDS = {
     "name", "table", "row", "object", "environment", "planar", "settle", "start", "goal",
     "manipulator_contact", "mu_env", "mu_mnp", "mass", "com", "inertia", "knots", "dt",
-    "dynamics", "start_tol", "goal_tol", "oracle", "thesis", "stand_in", "notes", "source",
+    "dynamics", "start_tol", "goal_tol", "oracle", "mu_strategy", "thesis", "stand_in",
+    "notes", "source",
 }
 _REQUIRED = ("name", "table", "object", "environment", "start", "goal", "manipulator_contact",
              "mu_env", "mu_mnp", "mass")
@@ -700,8 +710,10 @@ def _parse_task(raw: Any, index: int) -> StocsTask:
         inertia=inertia, knots=knots, dt=r.number("dt", 0.1, lo=0, strict=True),
         dynamics=r.choice("dynamics", ("quasi_static", "quasi_dynamic"), "quasi_dynamic"),
         start_tol=r.number("start_tol", 1e-3, lo=0), goal_tol=r.number("goal_tol", 1e-3, lo=0),
-        d_min=d_min, d_max=d_max, thesis=thesis, stand_in=r.string("stand_in", ""),
-        notes=r.string("notes", ""), source=r.string("source", ""))
+        d_min=d_min, d_max=d_max,
+        mu_strategy=r.choice("mu_strategy", MU_STRATEGIES, "adaptive"), thesis=thesis,
+        stand_in=r.string("stand_in", ""), notes=r.string("notes", ""),
+        source=r.string("source", ""))
 
 
 def load_tasks(path: str | Path | None = None) -> list[StocsTask]:
@@ -795,6 +807,7 @@ def run_task(task: StocsTask, oracle: str = "tamvo+sd+ts", time_limit: float = 6
              max_outer: int | None = None) -> dict[str, Any]:
     """Plan one task; see :func:`run_tasks` for the row's keys."""
     cfg = StocsConfig(
+        mu_strategy=task.mu_strategy,
         oracle=sip.OracleConfig.named(oracle, d_min=task.d_min, d_max=task.d_max),
         exchange=sip.ExchangeConfig(time_limit=float(time_limit),
                                     **({} if max_outer is None else {"max_outer": max_outer})))

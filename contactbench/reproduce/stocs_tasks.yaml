@@ -7,7 +7,8 @@
 # out). oracle: d_min = duplicate radius (STOCS-3D add_threshold), d_max = activity threshold
 # (STOCS-3D active_threshold). settle: "always" / "fallback" (only when a stand-in is used) /
 # "never": move start and goal along z until the object touches the support below; "rest"
-# (planar): also turn theta to the nearest resting pose.
+# (planar): also turn theta to the nearest resting pose. mu_strategy: IPOPT's barrier update,
+# adaptive (default) or monotone.
 # Mesh entries: an asset name, or {asset, scale, pose: {translation, rotation}, resolution_m};
 # "stocs3d:<name>" meshes are read from --assets-dir / $CONTACTBENCH_ASSETS_DIR, else the
 # fallback (a procedural stand-in in the same frame) is used.
@@ -84,6 +85,11 @@ tasks:
     dt: 0.1
     dynamics: quasi_dynamic
     oracle: {d_min: 0.001, d_max: 0.01}
+    # IPOPT's monotone barrier update (the default is adaptive): with adaptive every P_k from
+    # the third iteration on hit its iteration cap and the last was locally infeasible
+    # (INFEASIBLE after 20 iterations, 35.5 s); with monotone SUCCESS in 14 iterations, 19.2 s
+    # (2026-12-15, same machine and load). Monotone on every task broke 5 others (BENCHMARKS.md).
+    mu_strategy: monotone
     thesis: {points: 214, outer_iters: 4, index_points: 12.93, time_s: 40.11}
     source: "[thesis] Table 4.1 row 2, Fig. 4.3(b); shapes, poses and contact are ours"
     stand_in: >-

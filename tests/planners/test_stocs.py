@@ -182,3 +182,8 @@ def test_bad_problem_input_raises_value_error(floor_sdf):
         _cube_push(floor_sdf, dynamics="fast")
     with pytest.raises(ValueError, match="manipulator contact"):
         ManipulatorContact(points=np.zeros((2, 3)), normals=np.ones((3, 3)))
+
+
+def test_unknown_barrier_update_is_refused():
+    with pytest.raises(ValueError, match="mu_strategy must be one of adaptive, monotone"):
+        StocsConfig(mu_strategy="probing")
