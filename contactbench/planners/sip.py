@@ -312,6 +312,9 @@ class InnerSolution:
     infeasible: bool
     iterations: int
     message: str
+    # Seconds of the solve spent creating the solver (for CasADi: deriving
+    # the Jacobian and Hessian of the symbolic NLP) before its first iteration.
+    derive_s: float = 0.0
 
 
 class ExchangeProblem(Protocol):
@@ -418,6 +421,7 @@ class IterationRecord:
     setup_s: float = 0.0
     solve_s: float = 0.0
     line_search_s: float = 0.0
+    derive_s: float = 0.0  # the part of solve_s before the solver's first iteration
 
 
 @dataclass
@@ -494,7 +498,7 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
                               alpha=ls.alpha, accepted=ls.accepted, merit=ls.merit,
                               failures=fails, time_s=time.perf_counter() - t0,
                               oracle_s=t_or - t_it, setup_s=t_bd - t_or, solve_s=t_sv - t_bd,
-                              line_search_s=time.perf_counter() - t_sv)
+                              line_search_s=time.perf_counter() - t_sv, derive_s=sol.derive_s)
         history.append(rec)
         if progress is not None:
             progress(rec)

@@ -604,18 +604,20 @@ class StocsNLP:
     # -- solve and measure -------------------------------------------------------------
     def solve(self, w0: np.ndarray, max_iter: int, time_left: float) -> sip.InnerSolution:
         b = self._built
+        t0 = time.perf_counter()
         solver = ca.nlpsol("stocs", "ipopt", b["nlp"], self._ipopt(max_iter, time_left))
+        derive_s = time.perf_counter() - t0
         w0c = np.clip(w0, b["lbx"], b["ubx"])
         try:
             out = solver(x0=w0c, lbx=b["lbx"], ubx=b["ubx"], lbg=b["lbg"], ubg=b["ubg"])
         except RuntimeError as exc:  # IPOPT evaluation errors come back as exceptions
-            return sip.InnerSolution(w0, False, False, 0, f"solver error: {exc}")
+            return sip.InnerSolution(w0, False, False, 0, f"solver error: {exc}", derive_s)
         st = solver.stats()
         status = st.get("return_status", "")
         return sip.InnerSolution(
             w=np.asarray(out["x"]).ravel(), success=bool(st.get("success", False)),
             infeasible=status == "Infeasible_Problem_Detected",
-            iterations=int(st.get("iter_count", 0)), message=status)
+            iterations=int(st.get("iter_count", 0)), message=status, derive_s=derive_s)
 
     def step_norm(self, w0: np.ndarray, w1: np.ndarray) -> float:
         """||[dx, dz]|| with dz measured on the contact force vectors.
@@ -739,10 +741,11 @@ def plan(problem: StocsProblem, cfg: StocsConfig | None = None,
              "index_points": sip.mean_index_points(out.history),
              "time_s": elapsed, "n_points": len(problem.cloud),
              "inner_iterations": int(sum(h.inner_iterations for h in out.history)),
-             # Where the time went: oracle queries, NLP set-up, IPOPT, and the
+             # Where the time went: oracle queries, NLP set-up, IPOPT (derive:
+             # the part of it spent creating the solver's derivatives), and the
              # line search / convergence test with their full-geometry queries.
              **{f"time_{part}_s": float(sum(getattr(h, f"{part}_s") for h in out.history))
-                for part in ("oracle", "setup", "solve", "line_search")}}
+                for part in ("oracle", "setup", "solve", "line_search", "derive")}}
     if out.w is None:
         return PlanResult(out.status, None, stats, [out.message])
     traj = nlp.trajectory(out.w)

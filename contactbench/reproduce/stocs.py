@@ -831,7 +831,7 @@ def run_task(task: StocsTask, oracle: str = "tamvo+sd+ts", time_limit: float = 6
         balance_residual=_num(stats.get("balance_residual")),
         inner_iterations=stats.get("inner_iterations"),
         **{k: _num(stats.get(k)) for k in ("time_oracle_s", "time_setup_s", "time_solve_s",
-                                           "time_line_search_s")},
+                                           "time_derive_s", "time_line_search_s")},
         thesis_points=task.thesis.points, thesis_outer_iters=task.thesis.outer_iters,
         thesis_index_points=task.thesis.index_points, thesis_time_s=task.thesis.time_s)
     t_ours, t_thesis = row["time_s"], task.thesis.time_s
@@ -883,7 +883,9 @@ def run_tasks(tasks: Sequence[StocsTask], oracle: str = "tamvo+sd+ts",
         or ``ERROR`` if the planner raised), stand_in, n_points,
         outer_iters, index_points (mean per step), time_s (planner),
         geometry_s (meshes, cloud and SDF), time_oracle_s, time_setup_s,
-        time_solve_s, time_line_search_s (where the planner's time went),
+        time_solve_s (of it time_derive_s: creating the solver, i.e. the
+        symbolic Jacobian and Hessian), time_line_search_s (where the
+        planner's time went),
         inner_iterations, penetration_m, balance_residual (checker maxima;
         None without a trajectory), thesis_points, thesis_outer_iters,
         thesis_index_points, thesis_time_s, time_ratio (thesis time / ours),

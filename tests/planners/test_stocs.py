@@ -187,3 +187,10 @@ def test_bad_problem_input_raises_value_error(floor_sdf):
 def test_unknown_barrier_update_is_refused():
     with pytest.raises(ValueError, match="mu_strategy must be one of adaptive, monotone"):
         StocsConfig(mu_strategy="probing")
+
+
+def test_time_split_puts_solver_creation_inside_the_solve(cube_result):
+    st = cube_result[1].stats
+    parts = sum(st[f"time_{p}_s"] for p in ("oracle", "setup", "solve", "line_search"))
+    assert 0 < st["time_derive_s"] < st["time_solve_s"]
+    assert parts <= st["time_s"]
