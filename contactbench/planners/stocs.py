@@ -248,9 +248,17 @@ class StocsConfig:
     # 20 iterations, measured). Small quadratic weights make P(Y^k) well posed.
     force_weight: float = 1e-2
     velocity_weight: float = 1e-2
+    # rho of a proximal term rho * ||x - x_k||^2 over the knot variables (poses
+    # and velocities), which keeps the solution of P(Y^k) near the iterate
+    # whose index set it was built from, as SNOPT's warm-started active set
+    # does in STOCS-3D. Not in Alg. 4.1, so 0 by default: on every task, 10
+    # broke 8 of 16 (2026-12-15); a task file may set it where measured.
+    proximal_weight: float = 0.0
     verbose: bool = False
 
     def __post_init__(self) -> None:
+        if not (self.proximal_weight >= 0):
+            raise ValueError(f"proximal_weight must be >= 0; got {self.proximal_weight!r}")
         if self.mu_strategy not in MU_STRATEGIES:
             raise ValueError(f"mu_strategy must be one of {', '.join(MU_STRATEGIES)}; got "
                              f"{self.mu_strategy!r}")
@@ -550,6 +558,8 @@ class StocsNLP:
         vel_rows = [4, 5, 3] if p.planar else list(range(7, 13))
         obj = (self.cfg.force_weight * ca.sumsqr(w[lay.mnp.start:])
                + self.cfg.velocity_weight * ca.sumsqr(kmat[vel_rows, :]))
+        if self.cfg.proximal_weight > 0:
+            obj += self.cfg.proximal_weight * ca.sumsqr(w[lay.pose] - ca.DM(x[lay.pose]))
         self._built = dict(
             layout=lay, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
             nlp={"x": w, "f": obj, "g": gv}, f=ca.Function("f", [w], [obj]),

@@ -203,6 +203,9 @@ class StocsTask:
         threshold (``active_threshold``), m.
     mu_strategy
         IPOPT's barrier update (:attr:`StocsConfig.mu_strategy`).
+    proximal_weight
+        Weight of the proximal term (:attr:`StocsConfig.proximal_weight`);
+        None: the planner's default.
     thesis
         The thesis' figures for this row.
     stand_in, notes, source
@@ -234,6 +237,7 @@ class StocsTask:
     d_min: float = 1e-3
     d_max: float = 1e-2
     mu_strategy: str = "adaptive"
+    proximal_weight: float | None = None
     thesis: ThesisFigures = field(default_factory=ThesisFigures)
     stand_in: str = ""
     notes: str = ""
@@ -469,8 +473,8 @@ def rest_pose(points: np.ndarray, sdf: SDFGrid, pose: np.ndarray, com: np.ndarra
 _TASK_FIELDS = {
     "name", "table", "row", "object", "environment", "planar", "settle", "start", "goal",
     "manipulator_contact", "mu_env", "mu_mnp", "mass", "com", "inertia", "knots", "dt",
-    "dynamics", "start_tol", "goal_tol", "oracle", "mu_strategy", "thesis", "stand_in",
-    "notes", "source",
+    "dynamics", "start_tol", "goal_tol", "oracle", "mu_strategy", "proximal_weight", "thesis",
+    "stand_in", "notes", "source",
 }
 _REQUIRED = ("name", "table", "object", "environment", "start", "goal", "manipulator_contact",
              "mu_env", "mu_mnp", "mass")
@@ -711,7 +715,8 @@ def _parse_task(raw: Any, index: int) -> StocsTask:
         dynamics=r.choice("dynamics", ("quasi_static", "quasi_dynamic"), "quasi_dynamic"),
         start_tol=r.number("start_tol", 1e-3, lo=0), goal_tol=r.number("goal_tol", 1e-3, lo=0),
         d_min=d_min, d_max=d_max,
-        mu_strategy=r.choice("mu_strategy", MU_STRATEGIES, "adaptive"), thesis=thesis,
+        mu_strategy=r.choice("mu_strategy", MU_STRATEGIES, "adaptive"),
+        proximal_weight=r.number("proximal_weight", None, lo=0), thesis=thesis,
         stand_in=r.string("stand_in", ""), notes=r.string("notes", ""),
         source=r.string("source", ""))
 
@@ -808,6 +813,7 @@ def run_task(task: StocsTask, oracle: str = "tamvo+sd+ts", time_limit: float = 6
     """Plan one task; see :func:`run_tasks` for the row's keys."""
     cfg = StocsConfig(
         mu_strategy=task.mu_strategy,
+        **({} if task.proximal_weight is None else {"proximal_weight": task.proximal_weight}),
         oracle=sip.OracleConfig.named(oracle, d_min=task.d_min, d_max=task.d_max),
         exchange=sip.ExchangeConfig(time_limit=float(time_limit),
                                     **({} if max_outer is None else {"max_outer": max_outer})))

@@ -8,7 +8,8 @@
 # (STOCS-3D active_threshold). settle: "always" / "fallback" (only when a stand-in is used) /
 # "never": move start and goal along z until the object touches the support below; "rest"
 # (planar): also turn theta to the nearest resting pose. mu_strategy: IPOPT's barrier update,
-# adaptive (default) or monotone.
+# adaptive (default) or monotone. proximal_weight: weight of a proximal term that keeps each
+# inner solve near the current iterate (default 0, as the thesis).
 # Mesh entries: an asset name, or {asset, scale, pose: {translation, rotation}, resolution_m};
 # "stocs3d:<name>" meshes are read from --assets-dir / $CONTACTBENCH_ASSETS_DIR, else the
 # fallback (a procedural stand-in in the same frame) is used.
@@ -519,6 +520,18 @@ tasks:
     dt: 0.1
     dynamics: quasi_dynamic
     oracle: {d_min: 0.001, d_max: 0.1}
+    # STOCS-3D's cfg/fractal_sphere.py relaxes start and goal by 0.1 (the facts file gives
+    # none). It is needed: held by one point finger and one terrain point, the sphere is at
+    # rest only if the line of gravity meets the line through both contacts; at the facts'
+    # start that misses by 3e-3 N m (an LP over the two cones, measured), a qy change of about
+    # 0.03. The plan moves the start by at most 9 mm and 0.026 in qy.
+    start_tol: 0.1
+    goal_tol: 0.1
+    # Proximal term (StocsConfig.proximal_weight): without it IPOPT turned the sphere so that
+    # its index points faced away from the terrain (free for a sphere) and sank the rest,
+    # 13 cm deep at iteration 7, TIMEOUT at 200 s; with 10, SUCCESS in 4 iterations, 5.2 s,
+    # 7.23 index points per step (2026-12-15).
+    proximal_weight: 10.0
     thesis: {points: 2362, outer_iters: 4, index_points: 7.16, time_s: 89.73}
     source: "[facts] fractal_sphere (STOCS-3D label: pivoting)"
     stand_in: >-
@@ -595,6 +608,10 @@ tasks:
     start_tol: 0.01
     goal_tol: 0.01
     oracle: {d_min: 0.001, d_max: 0.03}
+    # Proximal term (StocsConfig.proximal_weight), for time: without it 14 outer iterations and
+    # 37.7-51.3 s across runs (0.83x the thesis in the 2026-12-15 table); with 10, SUCCESS in
+    # 9 iterations, 18.1 s under load (2026-12-15). On every task it broke 8 of 16.
+    proximal_weight: 10.0
     thesis: {points: 71961, outer_iters: 3, index_points: 13.11, time_s: 42.86}
     source: >-
       [cfg] shelf_basket.py: N = 6, push along -x by about 0.2 m, contact patch at the top of

@@ -194,3 +194,24 @@ def test_time_split_puts_solver_creation_inside_the_solve(cube_result):
     parts = sum(st[f"time_{p}_s"] for p in ("oracle", "setup", "solve", "line_search"))
     assert 0 < st["time_derive_s"] < st["time_solve_s"]
     assert parts <= st["time_s"]
+
+
+def test_proximal_term_keeps_the_inner_solution_near_the_iterate(floor_sdf):
+    from contactbench.planners.stocs import StocsNLP
+
+    prob = _cube_push(floor_sdf)
+    steps = {}
+    for rho in (0.0, 100.0):
+        cfg = StocsConfig(proximal_weight=rho)
+        nlp = StocsNLP(prob, cfg)
+        x = nlp.initial_guess()
+        index = sip.run_oracle(nlp.poses(x), sip.IndexSet(nlp.n_steps), nlp.closest,
+                               cfg.oracle, nlp.disturb)
+        nlp.build(index, 0, x)
+        w0 = nlp.pack(x, nlp.zero_forces(index))
+        sol = nlp.solve(w0, 200, 60.0)
+        pose = slice(0, nlp.n_steps * nlp.n_pose)
+        steps[rho] = float(np.linalg.norm(sol.w[pose] - w0[pose]))
+    assert steps[100.0] < 0.5 * steps[0.0], steps
+    with pytest.raises(ValueError, match="proximal_weight must be >= 0"):
+        StocsConfig(proximal_weight=-1.0)

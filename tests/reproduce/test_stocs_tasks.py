@@ -196,6 +196,7 @@ def test_the_brief_example_message(tmp_path):
     ("oracle", {"d_max": 0}, "field 'oracle.d_max' must be a number > 0"),
     ("thesis", {"points": 1.5}, "field 'thesis.points' must be an integer >= 1"),
     ("mu_strategy", "probing", "field 'mu_strategy' must be one of 'adaptive', 'monotone'"),
+    ("proximal_weight", -1.0, "field 'proximal_weight' must be a number >= 0"),
 ])
 def test_malformed_task_names_task_and_field(tmp_path, field, value, expect):
     with pytest.raises(ValueError) as err:
@@ -366,21 +367,24 @@ def test_run_tasks_on_a_tiny_push_and_plot_it(tasks, tmp_path):
     assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_the_task_chooses_ipopts_barrier_update(tasks, tmp_path, monkeypatch):
+def test_the_task_chooses_the_solver_settings(tasks, tmp_path, monkeypatch):
     (t,) = load_tasks(_write(tmp_path, _set(_minimal(), "mu_strategy", "monotone")))
     assert t.mu_strategy == "monotone"
     assert tasks["tilted_hole_peg_insert"].mu_strategy == "monotone"
     assert tasks["plane_box_push"].mu_strategy == "adaptive"
     seen = []
 
+    assert tasks["curve_sphere_roll"].proximal_weight == 10.0
+    assert tasks["plane_box_push"].proximal_weight is None
+
     def spy(problem, cfg):
-        seen.append(cfg.mu_strategy)
+        seen.append((cfg.mu_strategy, cfg.proximal_weight))
         return PlanResult(PlanStatus.TIMEOUT, None, {"outer_iters": 0, "time_s": 1.0}, ["x"])
 
     monkeypatch.setattr(stocs, "plan", spy)
-    run_tasks([_tiny(tasks), dataclasses.replace(_tiny(tasks), mu_strategy="monotone")],
-              time_limit=5)
-    assert seen == ["adaptive", "monotone"]
+    run_tasks([_tiny(tasks), dataclasses.replace(_tiny(tasks), mu_strategy="monotone",
+                                                 proximal_weight=3.0)], time_limit=5)
+    assert seen == [("adaptive", 0.0), ("monotone", 3.0)]
 
 
 def test_planner_failures_are_rows(tasks, monkeypatch):
