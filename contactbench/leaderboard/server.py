@@ -472,6 +472,11 @@ def create_app(db_url: str = DEFAULT_DB, *, protocols: Sequence[str] = ("1",),
     def form_error(exc: SubmissionError, env_id: str | None) -> HTMLResponse:
         return render("error.html", status=exc.status, message=str(exc), env_id=env_id)
 
+    def entry_page(entry: Any) -> RedirectResponse:
+        """303 to the env's page with the new entry highlighted (post/redirect/get)."""
+        return RedirectResponse(f"/env/{_task(entry.env_id)}?highlight={entry.id}"
+                                f"#entry-{entry.id}", status_code=303)
+
     @app.post("/submit")
     async def form_submit(request: Request):
         env_id = None
@@ -517,8 +522,7 @@ def create_app(db_url: str = DEFAULT_DB, *, protocols: Sequence[str] = ("1",),
             entry = await run_in_threadpool(submit_self_reported, db, payload, accepted)
         except SubmissionError as exc:
             return form_error(exc, env_id)
-        return RedirectResponse(f"/env/{_task(entry.env_id)}?highlight={entry.id}"
-                                f"#entry-{entry.id}", status_code=303)
+        return entry_page(entry)
 
     @app.post("/verify")
     async def form_verify(request: Request):
@@ -529,8 +533,7 @@ def create_app(db_url: str = DEFAULT_DB, *, protocols: Sequence[str] = ("1",),
             entry = await accept_package(form)
         except SubmissionError as exc:
             return form_error(exc, env_id)
-        return RedirectResponse(f"/env/{_task(entry.env_id)}?highlight={entry.id}"
-                                f"#entry-{entry.id}", status_code=303)
+        return entry_page(entry)
 
     @app.get("/healthz")
     def healthz():
