@@ -236,8 +236,8 @@ class StocsConfig:
     check: CheckTolerances = field(default_factory=CheckTolerances)
     ipopt_tol: float = 1e-6
     # IPOPT's barrier update, "adaptive" or "monotone" (Fiacco-McCormick).
-    # Adaptive is the default: with monotone on every task, 5 of the 15
-    # tasks adaptive solves failed (2026-12-15, BENCHMARKS.md); a task file
+    # Adaptive is the default: with monotone on every task, 4 of the 14
+    # tasks adaptive solved failed (2026-12-15, BENCHMARKS.md); a task file
     # may choose monotone where it measured better.
     mu_strategy: str = "adaptive"
     ipopt_extra: dict = field(default_factory=dict)
@@ -252,7 +252,7 @@ class StocsConfig:
     # and velocities), which keeps the solution of P(Y^k) near the iterate
     # whose index set it was built from, as SNOPT's warm-started active set
     # does in STOCS-3D. Not in Alg. 4.1, so 0 by default: on every task, 10
-    # broke 8 of 16 (2026-12-15); a task file may set it where measured.
+    # solved 8 of 16, 6 fewer (2026-12-15); a task file may set it where measured.
     proximal_weight: float = 0.0
     verbose: bool = False
 

@@ -89,7 +89,7 @@ tasks:
     # IPOPT's monotone barrier update (the default is adaptive): with adaptive every P_k from
     # the third iteration on hit its iteration cap and the last was locally infeasible
     # (INFEASIBLE after 20 iterations, 35.5 s); with monotone SUCCESS in 14 iterations, 19.2 s
-    # (2026-12-15, same machine and load). Monotone on every task broke 5 others (BENCHMARKS.md).
+    # (2026-12-15, same machine and load). Monotone on every task broke 4 others (BENCHMARKS.md).
     mu_strategy: monotone
     thesis: {points: 214, outer_iters: 4, index_points: 12.93, time_s: 40.11}
     source: "[thesis] Table 4.1 row 2, Fig. 4.3(b); shapes, poses and contact are ours"
@@ -610,7 +610,7 @@ tasks:
     oracle: {d_min: 0.001, d_max: 0.03}
     # Proximal term (StocsConfig.proximal_weight), for time: without it 14 outer iterations and
     # 37.7-51.3 s across runs (0.83x the thesis in the 2026-12-15 table); with 10, SUCCESS in
-    # 9 iterations, 18.1 s under load (2026-12-15). On every task it broke 8 of 16.
+    # 9 iterations, 18.1 s under load (2026-12-15). On every task only 8 of 16 solved.
     proximal_weight: 10.0
     thesis: {points: 71961, outer_iters: 3, index_points: 13.11, time_s: 42.86}
     source: >-
