@@ -34,6 +34,11 @@ IPOPT than differentiating the grid interpolant (measured: 0.4 s against
 0.1 s per IPOPT iteration on the cube push). The merit function and the
 checker use the true SDF.
 
+The objective is a small force / velocity regularisation (eq. 4.7a's f is
+zero in STOCS-3D), optionally with a proximal term rho ||x - x_k||^2 that
+keeps each inner solution near the iterate it was linearised at
+(``StocsConfig.proximal_weight``, off by default).
+
 The relaxation tau follows tau_k = max(tau_0 rho^k, tau_min) (thesis ch. 3:
 relax, then drive down; STOCS-3D keeps tau_min = 1e-4 fixed); the exchange
 does not stop before tau_k has reached tau_min. The result is
