@@ -5,8 +5,9 @@ as a sequence of finite MPCCs (eq. 3.3 / 4.8), each instantiated on an index
 set of points chosen by an oracle. This module holds the problem-independent
 parts of Alg. 3.1 and Alg. 4.1:
 
-- :class:`IndexSet`: per-time-step index points (only growing for STOCS,
-  with a deletion rule for IPCC);
+- :class:`IndexSet`: per-time-step index points, and the deletion rule of
+  Alg. 3.1 line 6 (:class:`DeletionRule`; IPCC uses it, Alg. 4.1 keeps
+  every point);
 - the oracles MVO (Alg. 4.2) and TAMVO (Alg. 4.3), generic over a
   closest-point query and a pose disturbance;
 - the merit function (eq. 3.5 / 4.9), the penalty choice (eq. 3.6, doubled)
@@ -82,6 +83,37 @@ class IndexSet:
         m = np.asarray(mask, dtype=bool)
         self.points[t] = self.points[t][m]
         self.ids[t] = self.ids[t][m]
+
+
+@dataclass(frozen=True)
+class DeletionRule:
+    """Alg. 3.1 line 6: keep index point y^i only if z^i >= z_min and g(x_k, y^i) <= g_max.
+
+    z^i is the point's normal force and g its signed distance at the current
+    iterate x_k. Defaults delete nothing.
+    """
+
+    z_min: float = 0.0
+    g_max: float = float("inf")
+
+    def __post_init__(self) -> None:
+        if not (self.z_min >= 0 and self.g_max > 0):
+            raise ValueError(f"need z_min >= 0 and g_max > 0; got {self.z_min}, {self.g_max}")
+
+    def masks(self, forces: Sequence[np.ndarray], distances: Sequence[np.ndarray],
+              ) -> list[np.ndarray]:
+        """Per step, True where the point stays.
+
+        Parameters
+        ----------
+        forces, distances : sequence of (M_t,) arrays
+            Normal force and signed distance of each index point of step t.
+        """
+        if len(forces) != len(distances):
+            raise ValueError(f"forces and distances need one array per step; got "
+                             f"{len(forces)} and {len(distances)}")
+        return [(np.asarray(f) >= self.z_min) & (np.asarray(g) <= self.g_max)
+                for f, g in zip(forces, distances, strict=True)]
 
 
 # -- oracles ----------------------------------------------------------------------------
@@ -358,6 +390,10 @@ class ExchangeProblem(Protocol):
     def step_norm(self, w0: np.ndarray, w1: np.ndarray) -> float:
         """||[dx, dz]|| of condition 1 between two NLP vectors."""
 
+    def index_activity(self, x: np.ndarray, z: list[np.ndarray], index: IndexSet,
+                       ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Per step, (M_t,) normal forces and signed distances at x (for a DeletionRule)."""
+
 
 @dataclass(frozen=True)
 class ExchangeConfig:
@@ -376,6 +412,10 @@ class ExchangeConfig:
         Lower bound on mu (see :func:`choose_penalty`).
     time_limit
         Wall-clock seconds; past it the loop stops with TIMEOUT.
+    deletion
+        Alg. 3.1's deletion rule, applied before each oracle call (the
+        deleted points' forces go with them); None keeps every point, as
+        Alg. 4.1 line 6 does.
     """
 
     max_outer: int = 20
@@ -397,6 +437,7 @@ class ExchangeConfig:
     # P_k changes with the index set, so by default the loop goes on as
     # STOCS-3D does and INFEASIBLE is reported only if the last P_k was.
     stop_on_infeasible: bool = False
+    deletion: DeletionRule | None = None
 
     def inner_cap(self, k: int) -> int:
         base, slope, cap = self.inner_iters
@@ -456,6 +497,12 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
                                    f"time limit {cfg.time_limit:.0f} s reached after {k} "
                                    "outer iterations")
         t_it = time.perf_counter()
+        if cfg.deletion is not None and index.total():
+            keep = cfg.deletion.masks(*problem.index_activity(x, z, index))
+            index = index.copy()
+            for t, m in enumerate(keep):
+                index.keep(t, m)
+                z[t] = z[t][m]
         new_index = oracle(problem.poses(x), index)
         added = new_index.total() - index.total()
         t_or = time.perf_counter()

@@ -440,6 +440,15 @@ class StocsNLP:
     def pack(self, x: np.ndarray, z: list[np.ndarray]) -> np.ndarray:
         return np.concatenate([x, *[zi.ravel() for zi in z]])
 
+    def index_activity(self, x: np.ndarray, z: list[np.ndarray], index: sip.IndexSet,
+                       ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """Normal forces and true signed distances of the index points at x."""
+        poses = self.poses(x)
+        rots = quat_to_matrix(poses[:, 3:])
+        dist = [self.p.env_sdf.value(index.points[t] @ rots[t].T + poses[t, :3])
+                if len(index.points[t]) else np.zeros(0) for t in range(self.n_steps)]
+        return [zt[:, 0].copy() for zt in z], dist
+
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
         lay = self._built["layout"]
         x = w[: lay.mnp.stop].copy()

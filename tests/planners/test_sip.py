@@ -238,3 +238,69 @@ def test_stable_index_stop_after_a_rejected_step_keeps_the_iterate():
                             sip.ExchangeConfig(max_outer=4))
     assert accepted.status is sip.PlanStatus.SUCCESS and len(accepted.history) == 1
     assert np.array_equal(accepted.w, np.ones(1))
+
+
+def test_deletion_rule_masks():
+    rule = sip.DeletionRule(z_min=0.1, g_max=0.01)
+    keep = rule.masks([np.array([0.5, 0.05, 0.2]), np.zeros(0)],
+                      [np.array([0.0, 0.0, 0.02]), np.zeros(0)])
+    assert [k.tolist() for k in keep] == [[True, False, False], []]
+    assert sip.DeletionRule().masks([np.array([0.0])], [np.array([5.0])])[0].tolist() == [True]
+    with pytest.raises(ValueError, match="z_min >= 0 and g_max > 0"):
+        sip.DeletionRule(z_min=-1.0)
+    with pytest.raises(ValueError, match="one array per step"):
+        rule.masks([np.zeros(1)], [])
+
+
+class _ForceProblem(_FakeProblem):
+    """Index points 1, 2 (step 0) and 3 (step 1) with scripted forces and distances."""
+
+    def __init__(self):
+        super().__init__(step=1.0)
+        self.FORCE = {1: 0.5, 2: 0.0, 3: 0.2}
+        self.DIST = {1: 0.0, 2: 0.0, 3: 0.5}
+        self.warm_starts = []
+
+    def build(self, index, k, x):
+        super().build(index, k, x)
+        self.index = index.copy()
+
+    def unpack(self, w):
+        z, off = [], 1
+        for m in self.index.counts():
+            z.append(w[off:off + m].reshape(m, 1))
+            off += m
+        return w[:1], z
+
+    def solve(self, w0, max_iter, time_left):
+        _, z = self.unpack(w0)
+        self.warm_starts.append([zt.ravel().tolist() for zt in z])
+        forces = [np.array([[self.FORCE[int(i)]] for i in ids]).reshape(-1, 1)
+                  for ids in self.index.ids]
+        return sip.InnerSolution(self.pack(w0[:1] + 1.0, forces), True, False, 3, "scripted")
+
+    def index_activity(self, x, z, index):
+        return ([zt[:, 0] for zt in z],
+                [np.array([self.DIST[int(i)] for i in ids]) for ids in index.ids])
+
+
+def test_exchange_applies_the_deletion_rule_and_drops_the_deleted_forces():
+    def oracle(poses, index):
+        out = index.copy()
+        if index.total() == 0 and not getattr(oracle, "done", False):
+            oracle.done = True
+            for t, i in ((0, 1), (0, 2), (1, 3)):
+                out.add(t, np.array([i, 0.0, 0.0]), i, 1e-3)
+        return out
+
+    prob = _ForceProblem()
+    cfg = sip.ExchangeConfig(max_outer=5, deletion=sip.DeletionRule(z_min=0.1, g_max=0.1))
+    out = sip.exchange(prob, oracle, cfg)
+    assert out.status is sip.PlanStatus.SUCCESS
+    assert [ids.tolist() for ids in out.index.ids] == [[1], []]
+    # Iteration 0 starts from zero forces; iteration 1 keeps point 1's 0.5 N only.
+    assert prob.warm_starts == [[[0.0, 0.0], [0.0]], [[0.5], []]]
+    # Without a rule every point stays (Alg. 4.1).
+    oracle.done = False
+    kept = sip.exchange(_ForceProblem(), oracle, sip.ExchangeConfig(max_outer=5))
+    assert [ids.tolist() for ids in kept.index.ids] == [[1, 2], [3]]

@@ -215,3 +215,20 @@ def test_proximal_term_keeps_the_inner_solution_near_the_iterate(floor_sdf):
     assert steps[100.0] < 0.5 * steps[0.0], steps
     with pytest.raises(ValueError, match="proximal_weight must be >= 0"):
         StocsConfig(proximal_weight=-1.0)
+
+
+def test_index_activity_reads_the_normal_forces_and_true_distances(floor_sdf):
+    from contactbench.planners.stocs import StocsNLP
+
+    cfg = StocsConfig(oracle=sip.OracleConfig(kind="mvo", n_t=0, disturbances=()))
+    nlp = StocsNLP(_cube_push(floor_sdf), cfg)
+    x = nlp.initial_guess()
+    index = sip.run_oracle(nlp.poses(x), sip.IndexSet(nlp.n_steps), nlp.closest, cfg.oracle)
+    z = [np.full((m, 2 + nlp.d), 0.3) for m in index.counts()]
+    forces, dist = nlp.index_activity(x, z, index)
+    _, _, d_closest = nlp.closest(nlp.poses(x))
+    for t in range(nlp.n_steps):
+        assert forces[t].tolist() == [0.3] * index.counts()[t]
+        # MVO puts every step's closest point in every step; at its own step it
+        # lies at the closest distance, elsewhere no closer.
+        assert np.min(dist[t]) == pytest.approx(d_closest[t], abs=1e-9)
