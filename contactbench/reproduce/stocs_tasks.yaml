@@ -523,7 +523,7 @@ tasks:
     # STOCS-3D's cfg/fractal_sphere.py relaxes start and goal by 0.1 (the facts file gives
     # none). It is needed: held by one point finger and one terrain point, the sphere is at
     # rest only if the line of gravity meets the line through both contacts; at the facts'
-    # start that misses by 3e-3 N m (an LP over the two cones, measured), a qy change of about
+    # start that misses by 3e-3 N m (benchmarks/stocs_rest_lp.py), a qy change of about
     # 0.03. The plan moves the start by at most 9 mm and 0.026 in qy.
     start_tol: 0.1
     goal_tol: 0.1
