@@ -453,9 +453,18 @@ def reproduce_stocs(
     assets_dir: _AssetsDir = None,
     json_path: _JsonOut = None,
     plot: _PlotDir = None,
+    mu_strategy: Annotated[str | None, typer.Option(
+        help="IPOPT's barrier update for every task, adaptive or monotone (default: each "
+             "task's own).")] = None,
+    proximal_weight: Annotated[float | None, typer.Option(
+        min=0.0, help="Proximal-term weight for every task (default: each task's own).")]
+    = None,
 ) -> None:
     """Thesis Tables 4.1 / 4.2: STOCS on every task, beside the thesis' figures."""
+    import dataclasses
+
     from contactbench.planners.sip import OracleConfig
+    from contactbench.planners.stocs import MU_STRATEGIES
     from contactbench.reproduce import stocs
 
     selected = _stocs_tasks(tasks_file, tasks, assets_dir)
@@ -463,6 +472,12 @@ def reproduce_stocs(
         OracleConfig.named(oracle)
     except ValueError as exc:
         _fail(str(exc))
+    if mu_strategy is not None and mu_strategy not in MU_STRATEGIES:
+        _fail(f"--mu-strategy must be one of {', '.join(MU_STRATEGIES)}; got {mu_strategy!r}")
+    # One setting across the tasks, e.g. to measure it everywhere (BENCHMARKS.md).
+    overrides = {k: v for k, v in (("mu_strategy", mu_strategy),
+                                   ("proximal_weight", proximal_weight)) if v is not None}
+    selected = [dataclasses.replace(t, **overrides) for t in selected]
     rows = _run_with_progress(selected, [oracle], time_limit, assets_dir, plot)
     console.print(stocs.results_table(rows, f"STOCS ({oracle}), thesis Tables 4.1 / 4.2: "
                                             "ours (thesis)"))
@@ -493,10 +508,6 @@ def reproduce_stocs_oracles(
         from contactbench.reproduce.stocs_plot import plot_oracles
 
         console.print(f"wrote {plot_oracles(summary, plot / 'stocs_oracles.png')}")
-
-
-if __name__ == "__main__":
-    app()
 
 
 @reproduce_app.command("pcip")
@@ -554,3 +565,7 @@ def reproduce_pcip(
                                     "findings": pcip.findings(agg)})
     for p in paths:
         console.print(f"wrote {p}")
+
+
+if __name__ == "__main__":
+    app()

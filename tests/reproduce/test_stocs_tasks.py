@@ -428,6 +428,8 @@ def test_oracle_summary_as_figs_47_48(tmp_path):
     (["reproduce", "stocs", "--tasks-file", "/no/such/tasks.yaml"], "does not exist"),
     (["reproduce", "stocs", "--assets-dir", "/no/such/dir", "--tasks", "plane_box_push"],
      "is not a directory"),
+    (["reproduce", "stocs", "--tasks", "plane_box_push", "--mu-strategy", "probing"],
+     "--mu-strategy must be one of adaptive, monotone"),
 ])
 def test_cli_bad_input_exits_2_with_one_message(args, expect):
     res = runner.invoke(app, args)
@@ -441,3 +443,21 @@ def test_cli_malformed_file_exits_2(tmp_path):
     res = runner.invoke(app, ["reproduce", "stocs", "--tasks-file", str(path)])
     assert res.exit_code == 2
     assert "field 'mu_env' must be a number >= 0" in " ".join(res.output.split())
+
+
+def test_cli_solver_settings_override_every_task(monkeypatch):
+    seen = []
+
+    def spy(problem, cfg):
+        seen.append((cfg.mu_strategy, cfg.proximal_weight))
+        return PlanResult(PlanStatus.TIMEOUT, None, {"outer_iters": 0, "time_s": 1.0}, ["x"])
+
+    monkeypatch.setattr(stocs, "plan", spy)
+    args = ["reproduce", "stocs", "--tasks", "tilted_hole_peg_insert,plane_box_push",
+            "--time-limit", "5"]
+    assert runner.invoke(app, args).exit_code == 0
+    assert seen == [("monotone", 0.0), ("adaptive", 0.0)]  # each task's own
+    seen.clear()
+    res = runner.invoke(app, [*args, "--mu-strategy", "adaptive", "--proximal-weight", "10"])
+    assert res.exit_code == 0, res.output
+    assert seen == [("adaptive", 10.0), ("adaptive", 10.0)]
