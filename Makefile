@@ -36,7 +36,7 @@ test-lerobot:
 	$(LEROBOT_VENV)/bin/pip install -q --upgrade pip
 	$(LEROBOT_VENV)/bin/pip install -q "lerobot==0.4.4" pytest -e .
 	OMP_NUM_THREADS=1 $(LEROBOT_VENV)/bin/python -m pytest -q -p no:cacheprovider \
-		tests/datasets/test_ds_lerobot.py
+		tests/datasets/test_lerobot.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache

@@ -8,12 +8,12 @@ from dataclasses import replace
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import run_open_loop
 
 import contactbench  # noqa: F401
 from contactbench.envs import features as F
 from contactbench.envs.context import Uniform, sample_outside
 from contactbench.envs.tasks.insert import DISTRIBUTIONS, SDF_EPS, InsertEnv, peg_sdf
+from tests.envs.helpers import run_open_loop
 
 
 @pytest.fixture(scope="module")

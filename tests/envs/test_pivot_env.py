@@ -7,7 +7,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import run_open_loop
 from scipy.spatial.transform import Rotation
 
 from contactbench.envs import features as F
@@ -18,6 +17,7 @@ from contactbench.envs.tasks.pivot import (
     PivotEnv,
     pusher_frame,
 )
+from tests.envs.helpers import run_open_loop
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,9 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from lb_helpers import POLICIES, LiveServer
 
 from contactbench.leaderboard.protocol import SMOKE, STANDARD
+from tests.leaderboard.lb_helpers import POLICIES, LiveServer
 
 
 @pytest.fixture

@@ -8,11 +8,11 @@ import zipfile
 
 import httpx
 import pytest
-from lb_helpers import PIVOT
 
 from contactbench.leaderboard.protocol import SMOKE
 from contactbench.leaderboard.server import zip_package
 from contactbench.leaderboard.verify import SandboxLimits, verify_policy
+from tests.leaderboard.lb_helpers import PIVOT
 
 SECRET = b"k" * 32
 FAST = SandboxLimits(memory_mb=1024, load_timeout_s=30, step_timeout_s=2.0)
@@ -80,9 +80,8 @@ def _wait(url: str, entry_id: int, timeout: float = 90.0) -> dict:
 @pytest.fixture
 def verifying_server(db_url):
     """A live server that runs two verifications at once (this test submits two)."""
-    from lb_helpers import LiveServer
-
     from contactbench.leaderboard.server import create_app
+    from tests.leaderboard.lb_helpers import LiveServer
 
     app = create_app(db_url, protocols=(SMOKE.version,), verify_limits=FAST, verify_workers=2)
     with LiveServer(app) as srv:

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from lb_helpers import INSERT, PIVOT, make_doc
 from rliable.metrics import aggregate_iqm
 
 from contactbench.evaluation import episode_seeds
@@ -24,6 +23,7 @@ from contactbench.leaderboard.scoring import (
     iqm,
     runs_bootstrap_ci,
 )
+from tests.leaderboard.lb_helpers import INSERT, PIVOT, make_doc
 
 SECRET = bytes(range(32))
 

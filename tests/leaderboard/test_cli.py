@@ -7,11 +7,11 @@ from pathlib import Path
 
 import httpx
 import pytest
-from lb_helpers import INSERT, PIVOT, make_docs
 from typer.testing import CliRunner
 
 from contactbench.leaderboard.cli import leaderboard_app
 from contactbench.leaderboard.store import Store
+from tests.leaderboard.lb_helpers import INSERT, PIVOT, make_docs
 
 runner = CliRunner()
 

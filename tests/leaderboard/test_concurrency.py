@@ -5,7 +5,8 @@ from __future__ import annotations
 import threading
 
 import httpx
-from lb_helpers import INSERT, make_payload
+
+from tests.leaderboard.lb_helpers import INSERT, make_payload
 
 N = 20
 

@@ -11,12 +11,12 @@ import warnings
 import zipfile
 
 import pytest
-from lb_helpers import INSERT, PIVOT, make_docs, make_payload
 
 from contactbench.leaderboard.protocol import SMOKE, STANDARD
 from contactbench.leaderboard.server import create_app, unpack_package
 from contactbench.leaderboard.store import NewSubmission, Store
 from contactbench.leaderboard.submissions import SubmissionError
+from tests.leaderboard.lb_helpers import INSERT, PIVOT, make_docs, make_payload
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore")   # starlette's note on httpx versions

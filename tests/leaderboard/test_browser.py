@@ -14,7 +14,8 @@ from pathlib import Path
 
 import httpx
 import pytest
-from lb_helpers import INSERT, make_docs, make_payload
+
+from tests.leaderboard.lb_helpers import INSERT, make_docs, make_payload
 
 CHROMIUM = os.environ.get("CONTACTBENCH_CHROMIUM") or shutil.which("chromium") or \
     "/usr/bin/chromium"
