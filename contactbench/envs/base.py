@@ -1,11 +1,19 @@
 """The shared machinery of nominal-trajectory tasks (thesis chapter 7).
 
-A task subclasses :class:`NominalTaskEnv` and fills in its hooks, as
-ManiSkill3 tasks do: ``_load_scene``, ``_sample_context``, ``_perturb``,
-``_initialize_episode``, ``plan_nominal``, ``_evaluate`` and
-``_task_reward``. The base class owns everything the tasks share: the
-action integration, the impedance controller loop, the Table 7.1 features,
-the reward sum of section 7.4.3, state snapshots and rendering.
+A task subclasses :class:`NominalTaskEnv`, sets ``task`` (its family's
+:class:`~contactbench.envs.spec.TaskSpec`) and fills in its hooks, as
+ManiSkill3 tasks do, each taking its inputs as arguments and returning a
+value: ``_load_scene() -> None`` (bodies that live for the whole env),
+``_sample_context(rng)``, ``_perturb(context, rng)``,
+``_initialize_episode(context, context_hat) -> EpisodeSetup``,
+``plan_nominal(context_hat, rng) -> NominalTrajectory``,
+``_manipuland_pose() -> (7,)``, ``_evaluate() -> dict`` (holding at least
+``success`` and ``penetration_m``) and ``_task_reward(evaluation) -> float``.
+The base class owns everything the tasks share: the action layout, the
+impedance controller loop, the Table 7.1 features and the observation space
+built from the task's feature specs, the reward sum of section 7.4.3, the
+interpenetration guard, the ``info`` keys of :class:`StepInfo`, state
+snapshots and rendering.
 """
 
 from __future__ import annotations
@@ -14,7 +22,7 @@ import math
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypedDict
 
 import gymnasium as gym
 import numpy as np
@@ -23,20 +31,15 @@ from gymnasium import spaces
 from contactbench.envs import features as F
 from contactbench.envs.context import PERTURBATIONS, SPLITS, check_choice
 from contactbench.envs.nominal import NominalTrajectory
+from contactbench.envs.providers import make_provider
+from contactbench.envs.sim.backend import PhysicsConfig, SimBackend
 from contactbench.envs.sim.panda import ImpedanceGains, Panda
-from contactbench.envs.sim.world import PhysicsConfig, World
+from contactbench.envs.spec import CONTACTS, KEYPOINTS, WINDOW, FeatureSpec, TaskSpec
 
-# Feature groups of Table 7.1 and the presets of Table 7.3. "Nominal command"
+# The presets of Table 7.3, as feature groups (FeatureSpec.group). "Nominal command"
 # goes with the pose features and "command residual" with the wrench ones, as
 # section 7.3.2 describes them; the critic key (Table 7.7) is in every preset.
-FEATURE_GROUPS: dict[str, tuple[str, ...]] = {
-    "standard": ("robot_config", "manipuland_pose", "manipuland_goal"),
-    "planned_command": ("planned_command",),
-    "pose": ("nominal_command", "nominal_pose_difference", "pc_difference"),
-    "contact": ("contact_pc", "contact_mask"),
-    "wrench": ("nominal_wrench", "command_residual"),
-    "critic": ("critic",),
-}
+FEATURE_GROUP_ORDER = ("standard", "planned_command", "pose", "contact", "wrench", "critic")
 FEATURE_PRESETS: dict[str, tuple[str, ...]] = {
     "pcip": ("standard", "planned_command", "pose", "contact", "wrench", "critic"),
     "rl": ("standard", "critic"),
@@ -81,6 +84,65 @@ class RewardWeights:
     d_track: float
 
 
+class StepInfo(TypedDict, total=False):
+    """The ``info`` keys every task emits at reset and at each step (tasks may add more).
+
+    success
+        The task's success test on the current state (judged at the end).
+    penetration_m
+        Deepest penetration between the manipuland and the scene, m.
+    reward_scale, drop_step, invalid_episode
+        The interpenetration guard: the factor on this step's reward, whether
+        this step went deeper than the guard (its reward dropped), and
+        whether any step did (the episode is left out of success rates).
+    variant
+        The episode's variant (geometry, object, ...).
+    k_star
+        The progress point of eq. 7.2 on the nominal.
+    nominal_status
+        The nominal's planner status (``SUCCESS``, ``INFEASIBLE``,
+        ``NOT_CONVERGED``, ``TIMEOUT``), or ``provided`` from a provider
+        that does not say.
+    nominal_length
+        Knots of the nominal.
+    t
+        Control steps taken.
+    reward_control, reward_track, reward_task
+        The reward terms of section 7.4.3 (steps only).
+    """
+
+    success: bool
+    penetration_m: float
+    reward_scale: float
+    drop_step: bool
+    invalid_episode: bool
+    variant: str
+    k_star: int
+    nominal_status: str
+    nominal_length: int
+    t: int
+    reward_control: float
+    reward_track: float
+    reward_task: float
+
+
+@dataclass(frozen=True)
+class EpisodeSetup:
+    """What ``_initialize_episode`` hands the base class.
+
+    Attributes
+    ----------
+    initial_command : (7,) the impedance set-point the scene settled under
+        (the nominal starts from it too), world
+    keypoints : (N, 3) the subsampled manipuland cloud P_m, manipuland frame
+    camera_target : (3,) where ``render`` looks, world
+    """
+
+    initial_command: np.ndarray
+    keypoints: np.ndarray
+    camera_target: tuple[float, float, float]
+
+
 @dataclass
 class EnvState:
     """A snapshot of one env (see :meth:`NominalTaskEnv.get_state`)."""
@@ -94,20 +156,29 @@ class EnvState:
     extras: dict[str, Any] = field(default_factory=dict)
 
 
-def resolve_features(obs_features: str | Sequence[str]) -> tuple[str, ...]:
-    """A preset name or a sequence of group names -> the ordered observation keys."""
+def resolve_features(obs_features: str | Sequence[str],
+                     features: Sequence[FeatureSpec] | None = None) -> tuple[str, ...]:
+    """A preset name or a sequence of group names -> the ordered observation keys.
+
+    ``features`` is the task's feature list (default: Table 7.1 for the Panda).
+    """
+    if features is None:
+        from contactbench.envs.spec import table_7_1_features
+
+        features = table_7_1_features(Panda.dof)
     if isinstance(obs_features, str):
         if obs_features not in FEATURE_PRESETS:
             raise ValueError(f"obs_features must be a preset in {tuple(FEATURE_PRESETS)} or a "
-                             f"list of groups from {tuple(FEATURE_GROUPS)}; got {obs_features!r}")
+                             f"list of groups from {FEATURE_GROUP_ORDER}; got {obs_features!r}")
         groups = FEATURE_PRESETS[obs_features]
     else:
         groups = tuple(obs_features)
-        bad = [g for g in groups if g not in FEATURE_GROUPS]
+        bad = [g for g in groups if g not in FEATURE_GROUP_ORDER]
         if bad or not groups:
             raise ValueError(f"unknown feature groups {bad}; choose from "
-                             f"{tuple(FEATURE_GROUPS)} (or a preset in {tuple(FEATURE_PRESETS)})")
-    return tuple(k for g in FEATURE_GROUPS if g in groups for k in FEATURE_GROUPS[g])
+                             f"{FEATURE_GROUP_ORDER} (or a preset in {tuple(FEATURE_PRESETS)})")
+    return tuple(f.key for g in FEATURE_GROUP_ORDER if g in groups
+                 for f in features if f.group == g)
 
 
 def integrate(pose: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
@@ -176,7 +247,11 @@ class NominalTaskEnv(gym.Env):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 50}
+    task: ClassVar[TaskSpec]
     reward_weights: ClassVar[RewardWeights]
+    penetration_guard: ClassVar[float | None] = None
+    """Interpenetration guard depth, m: the reward is scaled by 1 - tanh(d / guard) and
+    dropped past it, which marks the episode invalid; None: no guard."""
     # Action scale at |a| = 1: m/s for the first three, rad/s for the last three.
     action_scale: ClassVar[tuple[float, ...]] = (0.05, 0.05, 0.05, 0.5, 0.5, 0.5)
 
@@ -198,13 +273,7 @@ class NominalTaskEnv(gym.Env):
         self.action_mode = check_choice("action_mode", action_mode, ACTION_MODES)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array'; got {render_mode!r}")
-        if isinstance(nominal, str) and nominal.startswith("bank:"):
-            from contactbench.datasets.bank import BankProvider  # datasets imports envs
-
-            nominal = BankProvider(nominal)
-        if not (nominal == "online" or callable(nominal)):
-            raise ValueError("nominal must be 'online', 'bank:PATH', 'bank:NAME' or a callable "
-                             f"(env, context_hat, rng) -> NominalTrajectory; got {nominal!r}")
+        self.provider = make_provider(nominal)
         if reward_weights is not None:
             if isinstance(reward_weights, dict):
                 try:
@@ -217,19 +286,23 @@ class NominalTaskEnv(gym.Env):
                                  f"got {type(reward_weights).__name__}")
             self.reward_weights = reward_weights
         self.render_mode = render_mode
-        self.nominal_source = nominal
-        self.feature_keys = resolve_features(obs_features)
+        spec = self.task
+        if spec.action.arms != 1:
+            raise ValueError(f"{type(self).__name__}: NominalTaskEnv drives one arm; a "
+                             f"{spec.action.name} layout needs a two-arm robot model")
+        self.feature_keys = resolve_features(obs_features, spec.features)
         self.fcfg = feature_config or FeatureConfig()
         self.physics = physics or self.default_physics
         self.dt = self.physics.control_dt
-        self.world = World(self.physics)
-        self.robot = Panda(self.world, self.robot_base, self.gains)
+        self.world = self.make_backend(self.physics)
+        self.robot = self.make_robot(self.world)
         self._load_scene()
         self._scale = np.asarray(self.action_scale, dtype=np.float64)
-        self.action_space = spaces.Box(-1.0, 1.0, (6,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (spec.action.dim,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
         self._episode = -1
         self._t = 0
+        self.curriculum_level: float | None = None
         self.nominal: NominalTrajectory | None = None
 
     # -- hooks ----------------------------------------------------------------------------
@@ -237,6 +310,30 @@ class NominalTaskEnv(gym.Env):
     gains: ClassVar[ImpedanceGains] = ImpedanceGains()
     default_physics: ClassVar[PhysicsConfig] = PhysicsConfig()
     """Used when the ``physics`` kwarg is None."""
+
+    @staticmethod
+    def make_backend(physics: PhysicsConfig) -> SimBackend:
+        """A new simulated scene (pybullet, the reference backend)."""
+        from contactbench.envs.sim.bullet import PybulletWorld
+
+        return PybulletWorld(physics)
+
+    def make_robot(self, world: SimBackend) -> Panda:
+        """The task's robot in ``world`` (the Panda at ``robot_base`` with ``gains``)."""
+        return Panda(world, self.robot_base, self.gains)
+
+    def set_curriculum_level(self, level: float | None) -> None:
+        """Training only: the curriculum level of later episodes (``TaskSpec.train.curriculum``).
+
+        ``None`` (the default, and what evaluation uses) turns the curriculum off.
+        """
+        if level is not None:
+            if self.task.train.curriculum is None:
+                raise ValueError(f"{type(self).__name__} has no curriculum (its TaskSpec's "
+                                 "train.curriculum is None); pass None")
+            if not np.isfinite(level):
+                raise ValueError(f"a curriculum level is a finite number or None; got {level!r}")
+        self.curriculum_level = None if level is None else float(level)
 
     def _load_scene(self) -> None:
         """Create the bodies that live for the whole env (table, ...)."""
@@ -248,15 +345,16 @@ class NominalTaskEnv(gym.Env):
     def _perturb(self, context: Any, rng: np.random.Generator) -> Any:
         raise NotImplementedError
 
-    def _initialize_episode(self, context: Any) -> None:
-        """Place bodies for ``context``; set ``goal_pose`` and ``initial_command`` (7,)."""
+    def _initialize_episode(self, context: Any, context_hat: Any) -> EpisodeSetup:
+        """Place the bodies for the true ``context``; the robot may start from ``context_hat``."""
         raise NotImplementedError
 
     def plan_nominal(self, context_hat: Any, rng: np.random.Generator) -> NominalTrajectory:
         raise NotImplementedError
 
     def _evaluate(self) -> dict[str, Any]:
-        """Task figures of the current state; must hold ``success`` (bool)."""
+        """Task figures of the current state; must hold ``success`` (bool) and
+        ``penetration_m`` (float); keys starting with ``_`` stay out of ``info``."""
         raise NotImplementedError
 
     def _task_reward(self, evaluation: dict[str, Any]) -> float:
@@ -265,20 +363,15 @@ class NominalTaskEnv(gym.Env):
     def _manipuland_pose(self) -> np.ndarray:
         raise NotImplementedError
 
-    keypoints: np.ndarray  # (N, 3) manipuland frame, set by the task
 
     # -- spaces ---------------------------------------------------------------------------
     def _make_observation_space(self) -> spaces.Dict:
-        w, n, c = self.fcfg.width, self.fcfg.keypoints, self.fcfg.contact_points
-        shapes = {"robot_config": (9,), "manipuland_pose": (6,), "manipuland_goal": (6,),
-                  "planned_command": (6,), "nominal_command": (w, 6),
-                  "nominal_pose_difference": (w, 6), "pc_difference": (w, n, 3),
-                  "contact_pc": (w, c, 3), "contact_mask": (w, c), "nominal_wrench": (w, 18),
-                  "command_residual": (6,), "critic": (36,)}
+        sizes = {WINDOW: self.fcfg.width, KEYPOINTS: self.fcfg.keypoints,
+                 CONTACTS: self.fcfg.contact_points}
         box = {}
         for k in self.feature_keys:
-            lo, hi = (0.0, 1.0) if k == "contact_mask" else (-np.inf, np.inf)
-            box[k] = spaces.Box(lo, hi, shapes[k], dtype=np.float32)
+            f = self.task.feature(k)
+            box[k] = spaces.Box(f.low, f.high, f.resolve(sizes), dtype=np.float32)
         return spaces.Dict(box)
 
     # -- episode --------------------------------------------------------------------------
@@ -289,17 +382,16 @@ class NominalTaskEnv(gym.Env):
         self.context_hat = (self.context if self.perturbation == "none"
                             else self._perturb(self.context, rng))
         self._episode += 1
-        self._initialize_episode(self.context)
-        if self.nominal_source == "online":
-            self.nominal = self.plan_nominal(self.context_hat, rng)
-        else:
-            self.nominal = self.nominal_source(self, self.context_hat, rng)
-            if not isinstance(self.nominal, NominalTrajectory):
-                raise ValueError("the nominal provider must return a NominalTrajectory; got "
-                                 f"{type(self.nominal).__name__}")
+        setup = self._initialize_episode(self.context, self.context_hat)
+        self.initial_command = setup.initial_command
+        self.keypoints = setup.keypoints
+        self.camera_target = setup.camera_target
+        self.nominal = self.provider(self, self.context_hat, rng)
+        if not isinstance(self.nominal, NominalTrajectory):
+            raise ValueError("the nominal provider must return a NominalTrajectory; got "
+                             f"{type(self.nominal).__name__}")
         self._prepare_nominal(self.nominal)
         self._t = 0
-        # The set-point the scene settled under, which the nominal starts from too.
         self.command_pose = self.initial_command.copy()
         self._command_twist = np.zeros(6)
         self._last_control = np.zeros(7)
@@ -317,8 +409,10 @@ class NominalTaskEnv(gym.Env):
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (6,):
-            raise ValueError(f"action must have shape (6,); got {np.shape(action)}")
+        layout = self.task.action
+        if a.shape != (layout.dim,):
+            raise ValueError(f"action must have shape ({layout.dim},) ({layout.name}); got "
+                             f"{np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise ValueError("action contains NaN or inf; pass finite numbers in [-1, 1] "
                              "(values outside are clipped)")
@@ -332,6 +426,8 @@ class NominalTaskEnv(gym.Env):
         self.command_pose = integrate(self.command_pose, twist, self.dt)
         self._command_twist = twist
         self.robot.set_target(self.command_pose, twist)
+        if layout.gripper:
+            self.robot.command_gripper(0.5 * (a[6] + 1.0) * self.robot.max_opening)
         self.robot.update_model()
         control = np.zeros(7)
         for _ in range(self.physics.substeps):
@@ -397,13 +493,25 @@ class NominalTaskEnv(gym.Env):
                                    0.0)
         task = self._task_reward(ev)
         terms = {"reward_control": control, "reward_track": track, "reward_task": task}
-        return control + track + task, terms
+        scale, drop = 1.0, False
+        if self.penetration_guard is not None:
+            pen = ev["penetration_m"]
+            drop = pen > self.penetration_guard
+            self._invalid = self._invalid or drop
+            scale = 0.0 if drop else 1.0 - math.tanh(pen / self.penetration_guard)
+        terms["reward_scale"] = scale
+        terms["drop_step"] = drop
+        return (control + track + task) * scale, terms
 
-    def _info(self, ev: dict[str, Any], terms: dict[str, float]) -> dict[str, Any]:
-        info = {k: v for k, v in ev.items() if k != "ee_position"}
+    def _info(self, ev: dict[str, Any], terms: dict[str, Any]) -> StepInfo:
+        info = {k: v for k, v in ev.items() if k != "ee_position" and not k.startswith("_")}
         info.update(terms)
         info["t"] = self._t
         info["nominal_length"] = len(self.nominal)
+        info["invalid_episode"] = self._invalid
+        info["variant"] = self.context.variant
+        prov = self.nominal.provenance
+        info["nominal_status"] = "provided" if prov is None else prov.status
         return info
 
     # -- state and rendering ----------------------------------------------------------------
@@ -439,8 +547,6 @@ class NominalTaskEnv(gym.Env):
     def _restore_extras(self, extras: dict[str, Any]) -> None:
         self._invalid = extras["invalid"]
 
-    camera_target: ClassVar[tuple[float, float, float]] = (0.0, 0.0, 0.05)
-
     def render(self):
         if self.render_mode != "rgb_array":
             return None
@@ -452,12 +558,14 @@ class NominalTaskEnv(gym.Env):
 
 __all__ = [
     "ACTION_MODES",
-    "FEATURE_GROUPS",
+    "FEATURE_GROUP_ORDER",
     "FEATURE_PRESETS",
     "EnvState",
+    "EpisodeSetup",
     "FeatureConfig",
     "NominalTaskEnv",
     "RewardWeights",
+    "StepInfo",
     "integrate",
     "resolve_features",
     "twist_between",

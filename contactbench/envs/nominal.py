@@ -1,18 +1,81 @@
-"""Nominal trajectories and the providers that make them.
+"""Nominal trajectories and their provenance.
 
 A nominal trajectory is planned for the observed context c^ (thesis section
-7.3.2) and recorded at the env's control rate. Providers are callables
-``(env, context_hat, rng) -> NominalTrajectory``; ``"online"`` plans at
-reset with the task's own planner.
+7.3.2) and recorded at the env's control rate; it carries who planned it,
+with what, and how it went (:class:`Provenance`), which is what datasets
+record. Providers (:mod:`contactbench.envs.providers`) make them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
 CONTACT_DISTANCE_M = 1e-3  # d_max of section 7.3.2: points this close are in contact
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Dataclasses, numpy arrays and scalars, tuples -> plain JSON values (floats exact)."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)
+                if f.init}
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, float | int | str | bool) or obj is None:
+        return obj
+    return repr(obj)
+
+
+PLAN_STATUSES = ("SUCCESS", "INFEASIBLE", "NOT_CONVERGED", "TIMEOUT")
+
+
+@dataclass(frozen=True)
+class Provenance:
+    """Who planned a nominal, with what, and how it went.
+
+    Attributes
+    ----------
+    planner
+        e.g. ``"stocs-pivot-2d"``, ``"scripted-insertion"``.
+    params
+        The planner's parameters, JSON values.
+    status
+        One of :data:`PLAN_STATUSES`.
+    iterations
+        Outer iterations, or None for a planner that does not iterate.
+    stats
+        The planner's run-independent figures (penetration, residuals, ...), JSON values.
+    time_s
+        Planning time, s, or None when unknown (never part of a checksum).
+    source
+        ``"online"``, or where a provider took it from (e.g. ``"bank PATH"``).
+    """
+
+    planner: str
+    params: Mapping[str, Any] = field(default_factory=dict)
+    status: str = "SUCCESS"
+    iterations: int | None = None
+    stats: Mapping[str, Any] = field(default_factory=dict)
+    time_s: float | None = None
+    source: str = "online"
+
+    def __post_init__(self) -> None:
+        if self.status not in PLAN_STATUSES:
+            raise ValueError(f"provenance status must be one of {PLAN_STATUSES}; got "
+                             f"{self.status!r}")
+        object.__setattr__(self, "params", MappingProxyType(to_jsonable(dict(self.params))))
+        object.__setattr__(self, "stats", MappingProxyType(to_jsonable(dict(self.stats))))
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,6 +107,8 @@ class NominalTrajectory:
         sum), not counting the hand's own weight.
     goal : (7,) float64
         Manipuland goal pose T_g, world.
+    provenance
+        Who made it (None: a provider that does not say).
     """
 
     dt: float
@@ -55,6 +120,7 @@ class NominalTrajectory:
     contact_mask: np.ndarray
     wrenches: np.ndarray
     goal: np.ndarray
+    provenance: Provenance | None = None
 
     def __post_init__(self) -> None:
         k = len(self.ee_poses)
@@ -87,4 +153,5 @@ class NominalTrajectory:
                 "contact_mask": self.contact_mask, "wrenches": self.wrenches, "goal": self.goal}
 
 
-__all__ = ["CONTACT_DISTANCE_M", "NominalTrajectory"]
+__all__ = ["CONTACT_DISTANCE_M", "PLAN_STATUSES", "NominalTrajectory", "Provenance",
+           "to_jsonable"]

@@ -1,18 +1,44 @@
 """The one registration table of contactbench environments.
 
-Every ``contactbench/*`` id is listed here, once; importing
-:mod:`contactbench` registers them with Gymnasium, so
-``gym.make("contactbench/Insert-v0")`` works after ``import contactbench``
-(or directly as ``gym.make("contactbench:contactbench/Insert-v0")``).
+Every ``contactbench/*`` id is listed here, once, with the entry point of
+its env class and of its family's :class:`~contactbench.envs.spec.TaskSpec`
+(both ``module:name``, imported on first use, as Gymnasium resolves
+``entry_point``). Importing :mod:`contactbench` registers them with
+Gymnasium, so ``gym.make("contactbench/Insert-v0")`` works after ``import
+contactbench`` (or directly as ``gym.make("contactbench:contactbench/Insert-v0")``).
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cache
 from types import MappingProxyType
+from typing import Any
 
 import gymnasium as gym
+
+from contactbench.envs.spec import TaskSpec
+
+
+def load_entry_point(entry_point: str) -> Any:
+    """``"package.module:name"`` -> the object (ValueError naming the form otherwise)."""
+    module, sep, name = entry_point.partition(":")
+    if not sep or not module or not name:
+        raise ValueError(f"an entry point is 'package.module:name'; got {entry_point!r}")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"entry point {entry_point!r} cannot be loaded: {exc}") from exc
+
+
+@cache
+def _load_spec(entry_point: str) -> TaskSpec:
+    spec = load_entry_point(entry_point)
+    if not isinstance(spec, TaskSpec):
+        raise ValueError(f"{entry_point} is a {type(spec).__name__}, not a TaskSpec")
+    return spec
 
 
 @dataclass(frozen=True)
@@ -24,45 +50,70 @@ class EnvEntry:
     id
         ``contactbench/<Task>-v<N>``.
     entry_point
-        ``module:Class``, imported on first ``gym.make``.
+        ``module:Class`` of the env, imported on first ``gym.make``.
+    spec_entry_point
+        ``module:NAME`` of the family's :class:`TaskSpec`, imported on first use.
     max_episode_steps
         Time limit, control steps.
     summary
         One line for ``contactbench envs`` and the README table.
-    kwargs
-        Defaults passed to the class.
-    smoke_kwargs
-        Extra kwargs for a quick instance in the shared test harness (e.g.
-        one object of several), so every id gets the same checks in CI time.
     """
 
     id: str
     entry_point: str
+    spec_entry_point: str
     max_episode_steps: int
     summary: str
-    kwargs: Mapping[str, object] = field(default_factory=dict)
-    smoke_kwargs: Mapping[str, object] = field(default_factory=dict)
+
+    @property
+    def task(self) -> TaskSpec:
+        """The family's spec (what trainer, datasets, leaderboard and reproduce read)."""
+        return _load_spec(self.spec_entry_point)
 
 
 ENVS: tuple[EnvEntry, ...] = (
     EnvEntry(
-        "contactbench/Insert-v0", "contactbench.envs.tasks.insert:InsertEnv", 300,
+        "contactbench/Insert-v0", "contactbench.envs.tasks.insert.env:InsertEnv",
+        "contactbench.envs.tasks.insert.spec:SPEC", 300,
         "Insert a grasped IndustReal peg (round/square, 8-16 mm) into its socket; scripted "
-        "nominal (thesis 7.4.1)", smoke_kwargs={"geometries": ("rect_12", "round_8")}),
+        "nominal (thesis 7.4.1)"),
     EnvEntry(
-        "contactbench/Pivot-v0", "contactbench.envs.tasks.pivot:PivotEnv", 200,
+        "contactbench/Pivot-v0", "contactbench.envs.tasks.pivot.env:PivotEnv",
+        "contactbench.envs.tasks.pivot.spec:SPEC", 200,
         "Pivot a lying peg, box or bottle upright against a block; 2-D STOCS nominal "
-        "(thesis 7.4.1)", smoke_kwargs={"objects": ("peg",)}),
+        "(thesis 7.4.1)"),
 )
-REGISTRY: Mapping[str, EnvEntry] = MappingProxyType({e.id: e for e in ENVS})
+_TABLE: dict[str, EnvEntry] = {e.id: e for e in ENVS}
+REGISTRY: Mapping[str, EnvEntry] = MappingProxyType(_TABLE)
+"""Every registered entry: the table above, plus any :func:`register` added (tests, plug-ins)."""
+
+
+def entry(env_id: str) -> EnvEntry:
+    """The registry entry of ``env_id``; ValueError listing the registered ids otherwise."""
+    try:
+        return REGISTRY[env_id]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown env id {env_id!r}; registered: {sorted(REGISTRY)}") from None
+
+
+def task_spec(env_id: str) -> TaskSpec:
+    """The :class:`TaskSpec` of a registered id."""
+    return entry(env_id).task
+
+
+def register(e: EnvEntry) -> None:
+    """Add an entry to :data:`REGISTRY` and Gymnasium (idempotent for the same entry)."""
+    if _TABLE.setdefault(e.id, e) != e:
+        raise ValueError(f"{e.id} is already registered with another entry; bump its version")
+    if e.id not in gym.registry:
+        gym.register(id=e.id, entry_point=e.entry_point, max_episode_steps=e.max_episode_steps)
 
 
 def register_all() -> None:
-    """Register every entry with Gymnasium (idempotent)."""
+    """Register every entry of the table with Gymnasium (idempotent)."""
     for e in ENVS:
-        if e.id not in gym.registry:
-            gym.register(id=e.id, entry_point=e.entry_point,
-                         max_episode_steps=e.max_episode_steps, kwargs=dict(e.kwargs))
+        register(e)
 
 
-__all__ = ["ENVS", "REGISTRY", "EnvEntry", "register_all"]
+__all__ = ["ENVS", "REGISTRY", "EnvEntry", "entry", "load_entry_point", "register",
+           "register_all", "task_spec"]

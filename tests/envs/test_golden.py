@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.envs.golden.rollouts import CASES, Case, load, rollout
+from tests.envs.golden.rollouts import ADDED_KEYS, CASES, Case, load, rollout
 
 ATOL, RTOL = 1e-6, 1e-6
 
@@ -18,7 +18,7 @@ ATOL, RTOL = 1e-6, 1e-6
 def _differences(want: dict[str, np.ndarray], got: dict[str, np.ndarray], case: Case
                  ) -> list[str]:
     out = []
-    for key in sorted(set(want) | set(got)):
+    for key in sorted(set(want) | (set(got) - ADDED_KEYS)):
         if key == "obs_sha":
             continue  # bit-exact only; see the module docstring
         if key not in want or key not in got:

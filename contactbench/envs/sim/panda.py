@@ -21,17 +21,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pybullet as pb
 from numba import njit
 
-from contactbench.envs.sim.world import World
+from contactbench.envs.sim.backend import Link, SimBackend
 from contactbench.paths import home
 
 ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
 FINGER_JOINTS = (9, 10)
 HAND_JOINT = 8  # fixed joint link8 -> hand: the wrist force/torque sensor
-LEFT_FINGER, RIGHT_FINGER = 9, 10
 EE_LINK = 11  # panda_grasptarget: between the fingertips
+LINKS = {"link1": 0, "hand": HAND_JOINT, "left_finger": 9, "right_finger": 10, "grasp": EE_LINK}
+"""The parts a task may name (``Panda.link``)."""
 HOME_Q = (0.0, -0.2, 0.0, -2.3, 0.0, 2.1, 0.785)
 Q_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
 Q_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
@@ -50,8 +50,6 @@ PAD_INSET = 0.0011
 FINGER_Z, EE_Z = 0.0584, 0.105  # finger joints and grasp frame along the hand's z (URDF)
 PAD_TIP = FINGER_Z + PAD_CENTRE_Z + PAD_SIZE[2] / 2 - EE_Z
 """Pad tips beyond the grasp frame along its z, m (8.4 mm)."""
-PAD_OUTER = PAD_SIZE[1] - PAD_INSET
-"""Outer pad faces at +-this along the grasp frame's y with the gripper closed, m (6.9 mm)."""
 
 
 def _pad_collision(sign: int) -> str:
@@ -121,7 +119,16 @@ def wrench_in_frame(forces: np.ndarray, points: np.ndarray, frame: np.ndarray) -
 
 
 def quat_to_matrix(q) -> np.ndarray:
-    return np.asarray(pb.getMatrixFromQuaternion(list(q)), dtype=np.float64).reshape(3, 3)
+    """(3, 3) rotation of a quaternion [x, y, z, w], Bullet's formula (bit for bit)."""
+    x, y, z, w = (float(v) for v in q)
+    s = 2.0 / (x * x + y * y + z * z + w * w)
+    xs, ys, zs = x * s, y * s, z * s
+    wx, wy, wz = w * xs, w * ys, w * zs
+    xx, xy, xz = x * xs, x * ys, x * zs
+    yy, yz, zz = y * ys, y * zs, z * zs
+    return np.array([[1.0 - (yy + zz), xy - wz, xz + wy],
+                     [xy + wz, 1.0 - (xx + zz), yz - wx],
+                     [xz - wy, yz + wx, 1.0 - (xx + yy)]])
 
 
 @njit(cache=True)
@@ -165,31 +172,37 @@ def _torques(a, c, n_k, b, limits, q, qd, ee_pos, ee_quat, target_pos, target_qu
 
 
 class Panda:
-    """A fixed-base Panda in a :class:`World`, torque-controlled through impedance.
+    """A fixed-base Panda in a simulated scene, torque-controlled through impedance.
 
     Parameters
     ----------
     world
-        The world to load into.
+        The scene (any :class:`~contactbench.envs.sim.backend.SimBackend`).
     base_position : (3,) world position of the robot base.
     gains
         Impedance gains.
     """
 
-    def __init__(self, world: World, base_position=(0.0, 0.0, 0.0),
-                 gains: ImpedanceGains | None = None) -> None:
+    dof = len(ARM_JOINTS) + len(FINGER_JOINTS)
+    max_opening = 0.08  # m between the fingers (0.04 per finger joint, URDF)
+
+    def __init__(self, world: SimBackend, base_position=(0.0, 0.0, 0.0),
+                 gains: ImpedanceGains | None = None, *, data_path: str | None = None) -> None:
+        from contactbench.envs.sim.bullet import DATA_PATH
+
         self.world = world
-        self.cid = world.client
         self.gains = gains or ImpedanceGains()
-        self.body = world.load_urdf(panda_urdf(world.data_path), base_position, fixed=True,
-                                    flags=pb.URDF_USE_INERTIA_FROM_FILE)
+        self.body = world.load_urdf(panda_urdf(data_path or DATA_PATH), base_position,
+                                    fixed=True, inertia_from_file=True)
+        self._ee = Link(self.body, EE_LINK)
         self.stiffness = np.asarray(self.gains.stiffness, dtype=np.float64)
         self.home = np.asarray(HOME_Q, dtype=np.float64)
         self.posture = self.home.copy()
-        pb.enableJointForceTorqueSensor(self.body, HAND_JOINT, 1, physicsClientId=self.cid)
-        for link in (LEFT_FINGER, RIGHT_FINGER):
-            world.set_dynamics(self.body, link, lateralFriction=1.0, spinningFriction=0.001)
+        world.enable_joint_sensor(self.body, HAND_JOINT)
+        for name in ("left_finger", "right_finger"):
+            world.set_friction(self.link(name), 1.0, spinning=0.001)
         self._arm = list(ARM_JOINTS)
+        self._all_joints = list(ARM_JOINTS + FINGER_JOINTS)
         self._target_pos = np.zeros(3)
         self._target_quat = np.array([0.0, 0.0, 0.0, 1.0])
         self._target_twist = np.zeros(6)
@@ -203,6 +216,14 @@ class Panda:
         self.finger_target = 0.0
         self.last_torque = np.zeros(7)
 
+    def link(self, name: str) -> Link:
+        """A named part (:data:`LINKS`) for the backend's queries."""
+        try:
+            return Link(self.body, LINKS[name])
+        except KeyError:
+            raise ValueError(f"the Panda has no link {name!r}; pass one of {sorted(LINKS)}"
+                             ) from None
+
     # -- state ---------------------------------------------------------------------------
     def reset(self, q: np.ndarray, finger_width: float) -> None:
         """Joint positions (7,), gripper opening (m, both fingers), zero velocity.
@@ -211,35 +232,25 @@ class Panda:
         posture from a far-off start (a fingertip at table height) leaked
         through the projector into a 1 cm task-space error (measured).
         """
-        for j, v in zip(ARM_JOINTS, q, strict=True):
-            pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.cid)
-        for j in FINGER_JOINTS:
-            pb.resetJointState(self.body, j, finger_width / 2, 0.0, physicsClientId=self.cid)
-        # Torque control needs Bullet's default velocity motors switched off.
-        pb.setJointMotorControlArray(self.body, list(ARM_JOINTS), pb.VELOCITY_CONTROL,
-                                     forces=[0.0] * 7, physicsClientId=self.cid)
+        w = self.world
+        w.reset_joints(self.body, ARM_JOINTS, q)
+        w.reset_joints(self.body, FINGER_JOINTS, [finger_width / 2] * len(FINGER_JOINTS))
+        w.release_joint_motors(self.body, ARM_JOINTS)
         self.finger_target = finger_width / 2
         self.last_torque = np.zeros(7)
         self.posture = np.asarray(q, dtype=np.float64).copy()
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions (9,) and velocities (9,): 7 arm joints, then the two fingers."""
-        s = pb.getJointStates(self.body, list(ARM_JOINTS + FINGER_JOINTS),
-                              physicsClientId=self.cid)
-        return (np.array([x[0] for x in s], dtype=np.float64),
-                np.array([x[1] for x in s], dtype=np.float64))
+        return self.world.joint_states(self.body, self._all_joints)
 
     def ee_pose(self) -> np.ndarray:
         """(7,) grasp-frame pose, world."""
-        ls = pb.getLinkState(self.body, EE_LINK, computeForwardKinematics=1,
-                             physicsClientId=self.cid)
-        return np.array((*ls[4], *ls[5]), dtype=np.float64)
+        return self.world.link_pose(self._ee)
 
     def ee_twist(self) -> np.ndarray:
         """(6,) grasp-frame linear and angular velocity, world."""
-        ls = pb.getLinkState(self.body, EE_LINK, computeLinkVelocity=1,
-                             computeForwardKinematics=1, physicsClientId=self.cid)
-        return np.array((*ls[6], *ls[7]), dtype=np.float64)
+        return self.world.link_velocity(self._ee)
 
     def ik(self, pose: np.ndarray, rest: np.ndarray | None = None, *,
            iterations: int = 200, tol: float = 1e-6) -> np.ndarray:
@@ -255,11 +266,9 @@ class Panda:
         target = np.asarray(pose, dtype=np.float64)
         t_rot = quat_to_matrix(target[3:])
         q = rest.copy()
-        zero = [0.0] * 9
         lo, hi = np.asarray(Q_LOWER), np.asarray(Q_UPPER)
         for _ in range(iterations):
-            for j, v in zip(ARM_JOINTS, q, strict=True):
-                pb.resetJointState(self.body, j, float(v), 0.0, physicsClientId=self.cid)
+            self.world.reset_joints(self.body, ARM_JOINTS, q)
             ee = self.ee_pose()
             rot = quat_to_matrix(ee[3:])
             d = t_rot @ rot.T
@@ -268,17 +277,15 @@ class Panda:
             if np.linalg.norm(err) < tol:
                 break
             ql = [*q.tolist(), *self.finger_positions()]
-            lin, ang = pb.calculateJacobian(self.body, EE_LINK, [0.0, 0.0, 0.0], ql, zero, zero,
-                                            physicsClientId=self.cid)
-            jac = np.vstack((np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]))
+            lin, ang = self.world.jacobian(self._ee, ql)
+            jac = np.vstack((lin[:, :7], ang[:, :7]))
             pinv = jac.T @ np.linalg.inv(jac @ jac.T + 1e-6 * np.eye(6))
             dq = pinv @ err + (np.eye(7) - pinv @ jac) @ (0.1 * (rest - q))
             q = np.clip(q + dq, lo, hi)
         return q
 
     def finger_positions(self) -> list[float]:
-        return [pb.getJointState(self.body, j, physicsClientId=self.cid)[0]
-                for j in FINGER_JOINTS]
+        return self.world.joint_states(self.body, FINGER_JOINTS)[0].tolist()
 
     # -- control -------------------------------------------------------------------------
     def set_target(self, pose: np.ndarray, twist: np.ndarray | None = None) -> None:
@@ -302,29 +309,23 @@ class Panda:
         """
         q, _ = self.joint_state()
         ql = q.tolist()
-        zero = [0.0] * 9
-        lin, ang = pb.calculateJacobian(self.body, EE_LINK, [0.0, 0.0, 0.0], ql, zero, zero,
-                                        physicsClientId=self.cid)
-        mass = np.asarray(pb.calculateMassMatrix(self.body, ql, physicsClientId=self.cid))
-        self._gravity = np.asarray(pb.calculateInverseDynamics(
-            self.body, ql, zero, zero, physicsClientId=self.cid))[:7]
+        w = self.world
+        lin, ang = w.jacobian(self._ee, ql)
+        mass = w.mass_matrix(self.body, ql)
+        self._gravity = w.inverse_dynamics(self.body, ql)[:7]
         g = self.gains
         self._a, self._c, self._n_k, self._b = _torque_map(
-            np.asarray(lin), np.asarray(ang), mass, self._target_twist, self.stiffness,
+            lin, ang, mass, self._target_twist, self.stiffness,
             self.posture, g.damping_ratio, g.null_stiffness, g.null_damping)
 
     def apply_torques(self) -> np.ndarray:
         """Send the impedance torques for this physics step; returns tau - g (7,)."""
-        s = pb.getJointStates(self.body, self._arm, physicsClientId=self.cid)
-        ls = pb.getLinkState(self.body, EE_LINK, computeForwardKinematics=1,
-                             physicsClientId=self.cid)
-        tau = _torques(self._a, self._c, self._n_k, self._b, TORQUE_LIMITS,
-                       np.array([x[0] for x in s]), np.array([x[1] for x in s]),
-                       np.asarray(ls[4]), np.asarray(ls[5]), self._target_pos,
-                       self._target_quat)
-        pb.setJointMotorControlArray(self.body, self._arm, pb.TORQUE_CONTROL,
-                                     forces=(tau + self._gravity).tolist(),
-                                     physicsClientId=self.cid)
+        w = self.world
+        q, qd = w.joint_states(self.body, self._arm)
+        ee = w.link_pose(self._ee)
+        tau = _torques(self._a, self._c, self._n_k, self._b, TORQUE_LIMITS, q, qd, ee[:3],
+                       ee[3:], self._target_pos, self._target_quat)
+        w.set_joint_torques(self.body, self._arm, (tau + self._gravity).tolist())
         self.last_torque = tau
         return tau
 
@@ -341,27 +342,21 @@ class Panda:
         self.finger_target = width / 2
         if force is not None:
             self.finger_force = force
-        pb.setJointMotorControlArray(self.body, list(FINGER_JOINTS), pb.POSITION_CONTROL,
-                                     targetPositions=[self.finger_target] * 2,
-                                     forces=[self.finger_force] * 2, physicsClientId=self.cid)
+        self.world.set_joint_targets(self.body, FINGER_JOINTS, [self.finger_target] * 2,
+                                     [self.finger_force] * 2)
 
     # -- sensing -------------------------------------------------------------------------
     def wrist_wrench(self) -> np.ndarray:
         """(6,) reaction force and torque at the hand joint (the wrist sensor), joint frame."""
-        return np.asarray(pb.getJointState(self.body, HAND_JOINT,
-                                           physicsClientId=self.cid)[2], dtype=np.float64)
+        return self.world.joint_reaction(self.body, HAND_JOINT)
 
-    def finger_wrench(self, link: int, other: int, ee: np.ndarray) -> np.ndarray:
-        """(6,) force and torque that body ``other`` exerts on a finger.
+    def finger_wrench(self, finger: str, other, ee: np.ndarray) -> np.ndarray:
+        """(6,) force and torque that body ``other`` exerts on a finger (``"left_finger"``, ...).
 
         Expressed in the grasp frame ``ee`` (7,), torque about its origin.
         """
-        cps = pb.getContactPoints(self.body, other, link, -1, physicsClientId=self.cid)
-        forces = [c[9] * np.asarray(c[7]) + c[10] * np.asarray(c[11]) + c[12] * np.asarray(c[13])
-                  for c in cps]
-        # pybullet's normal points from B (the other body) to A (the finger).
-        return wrench_in_frame(np.asarray(forces).reshape(-1, 3),
-                               np.asarray([c[5] for c in cps]).reshape(-1, 3), ee)
+        c = self.world.contacts(self.link(finger), other)
+        return wrench_in_frame(c.forces, c.points_a, ee)
 
 
-__all__ = ["EE_LINK", "HOME_Q", "LEFT_FINGER", "RIGHT_FINGER", "ImpedanceGains", "Panda"]
+__all__ = ["HOME_Q", "LINKS", "ImpedanceGains", "Panda", "quat_to_matrix", "wrench_in_frame"]

@@ -27,6 +27,10 @@ import numpy as np
 import contactbench  # noqa: F401  (registers the ids)
 
 HERE = Path(__file__).resolve().parent
+# info keys the task contract added after the recording (StepInfo: every env emits the
+# guard and the nominal status); a run may have them where the golden file does not.
+ADDED_KEYS = frozenset({"str.nominal_status", "info.drop_step", "info.invalid_episode",
+                        "info.reward_scale"})
 KEEP_EVERY = 20
 NOMINAL_EVERY = 5
 NOMINAL_FIELDS = ("ee_poses", "command_poses", "command_twists", "object_poses",
@@ -131,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {path(case).name}: {len(got['reward'])} steps")
             continue
         want = load(case)
-        diff = sorted(k for k in set(want) | set(got)
+        diff = sorted(k for k in set(want) | (set(got) - ADDED_KEYS)
                       if k not in want or k not in got
                       or not np.array_equal(want[k], got[k], equal_nan=want[k].dtype.kind == "f"))
         print(f"{case.name}: {'identical' if not diff else 'DIFFERS in ' + ', '.join(diff)}")
