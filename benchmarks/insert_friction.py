@@ -19,15 +19,15 @@ import gymnasium as gym
 import numpy as np
 
 import contactbench  # noqa: F401
-from contactbench.envs.benchmark import open_loop
-from contactbench.envs.sim.world import PhysicsConfig, World
+from contactbench.bench import open_loop
+from contactbench.envs.sim.backend import PhysicsConfig
 
 
 def physics_step_us(cone: bool, episodes: int) -> list[float]:
-    """Median us per ``World.step`` in each of ``episodes`` random-action episodes."""
+    """Median us per ``PybulletWorld.step`` in each of ``episodes`` random-action episodes."""
     env = gym.make("contactbench/Insert-v0", physics=PhysicsConfig(cone_friction=cone))
     rng = np.random.default_rng(0)
-    world: World = env.unwrapped.world
+    world = env.unwrapped.world
     out = []
     for ep in range(episodes):
         env.reset(seed=ep)

@@ -180,7 +180,7 @@ def bench_envs(
     """Env steps per second, one core, all features on, beside PandaPush-v3."""
     from rich.progress import Progress
 
-    from contactbench.envs import benchmark as eb
+    from contactbench import bench as eb
     from contactbench.geometry.benchmark import machine_info
 
     chosen = _env_ids(ids)
@@ -228,7 +228,7 @@ def bench_nominal(
     """Open-loop execution of the nominal trajectory: success per perturbation level."""
     from rich.progress import Progress
 
-    from contactbench.envs import benchmark as eb
+    from contactbench import bench as eb
     from contactbench.envs.context import PERTURBATIONS, SPLITS
 
     _env_ids(env_id)
@@ -342,7 +342,8 @@ def train_cmd(
     )
 
     from contactbench.datasets.cli import parse_env_kwargs
-    from contactbench.policies.ppo import Trainer, make_config
+    from contactbench.policies.config import make_config
+    from contactbench.policies.runner import Trainer
 
     _env_ids(env_id)
     try:
@@ -505,7 +506,7 @@ def reproduce_stocs_oracles(
     console.print(stocs.oracle_summary_table(summary))
     _write_json(json_path, {"summary": summary, "rows": rows})
     if plot is not None:
-        from contactbench.reproduce.stocs_plot import plot_oracles
+        from contactbench.reproduce.stocs.plot import plot_oracles
 
         console.print(f"wrote {plot_oracles(summary, plot / 'stocs_oracles.png')}")
 

@@ -92,7 +92,7 @@ def test_throughput_turns_do_not_change_the_rollout():
     import gymnasium as gym
     import numpy as np
 
-    from contactbench.envs.benchmark import _Timed
+    from contactbench.bench import _Timed
 
     def make():
         return gym.make("contactbench/Insert-v0", geometries=("rect_12",))

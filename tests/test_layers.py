@@ -25,6 +25,7 @@ LAYERS: dict[str, int] = {
     "contactbench.policies": 4,
     "contactbench.evaluation": 5,
     "contactbench.datasets": 6, "contactbench.leaderboard": 6, "contactbench.reproduce": 6,
+    "contactbench.bench": 6,
     "contactbench.cli": 7,
 }
 
@@ -48,9 +49,9 @@ def layer(module: str) -> int:
     return best[1]
 
 
-def imports_of(path: Path, modules: set[str]) -> set[str]:
-    """The contactbench modules ``path`` imports, resolved to modules that exist."""
-    me = module_name(path)
+def imports_of(path: Path, modules: set[str], me: str | None = None) -> set[str]:
+    """The contactbench modules ``path`` (module ``me``) imports, resolved to modules that exist."""
+    me = me or module_name(path)
     package = me if path.name == "__init__.py" else me.rpartition(".")[0]
     out: set[str] = set()
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
@@ -141,7 +142,8 @@ def test_the_checks_catch_a_cycle_and_an_upward_import(tmp_path):
     assert upward(graph) == ["contactbench.geometry.a -> contactbench.planners.b"]
     lazy = tmp_path / "m.py"
     lazy.write_text("def f():\n    from contactbench.envs import registry\n")
-    assert imports_of(lazy, {"contactbench.envs", "contactbench.envs.registry"}) == {
+    assert imports_of(lazy, {"contactbench.envs", "contactbench.envs.registry"},
+                      "contactbench.geometry.m") == {
         "contactbench.envs.registry"}
 
 

@@ -6,9 +6,8 @@ draws), the provider looks the pair up by its SHA-256
 (:func:`~contactbench.datasets.schema.context_key`) and returns the stored
 nominal. It then sets the env's generator to the state it had after the
 online plan (recorded at generation), so the rng stream of a bank reset is
-the online one whatever the planner drew, and the Pivot env's
-``plan_result`` to the recorded status and stats, so ``info`` is the
-online one too.
+the online one whatever the planner drew. The nominal carries the recorded
+provenance (planner, status, stats), so ``info`` is the online one too.
 
 Keying by the contexts, not by the seed, means a wrong bank can never
 hand out a nominal for another setup (another split, object subset or
@@ -33,6 +32,7 @@ import hashlib
 import os
 import re
 import threading
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -40,22 +40,15 @@ import numpy as np
 
 from contactbench.datasets.reader import Dataset, DatasetError, load
 from contactbench.datasets.schema import canonical_json, context_key, to_jsonable
-from contactbench.envs.nominal import NominalTrajectory
+from contactbench.envs.nominal import NominalTrajectory, Provenance
 from contactbench.envs.registry import REGISTRY
 from contactbench.paths import home
 
 PREFIX = "bank:"
 NAMED_BANK_EPISODES = 100
 NAMED_BANK_SEED = 0
-# Env keyword arguments that change the contexts or the nominal, and so select a named bank.
-BANK_KWARGS = ("geometries", "objects")
 _NAME = re.compile(r"^(?P<task>[a-z0-9_]+)-v(?P<version>\d+)-(?P<split>train|test)-"
                    r"(?P<perturbation>none|narrow|wide)$")
-
-
-
-def is_bank(nominal: Any) -> bool:
-    return isinstance(nominal, str) and nominal.startswith(PREFIX) and len(nominal) > len(PREFIX)
 
 
 def _env_id(env: Any) -> str:
@@ -71,9 +64,9 @@ def _env_id(env: Any) -> str:
 
 
 def _bank_kwargs(env: Any) -> dict[str, Any]:
-    """The env's context-selecting keyword arguments that differ from the defaults."""
+    """The context-selecting kwargs of the env's TaskSpec that differ from the defaults."""
     out = {}
-    for k in BANK_KWARGS:
+    for k in type(env).task.context_kwargs:
         if hasattr(env, k):
             out[k] = to_jsonable(getattr(env, k))
     defaults = type(env).__init__.__kwdefaults__ or {}
@@ -228,23 +221,13 @@ class BankProvider:
                 f"--env {ds.info.env_id} --split {env.split} --perturbation "
                 f"{env.perturbation} --episodes N --seed S --out DIR`, or pass "
                 "nominal='online'")
-        nominal = ep.nominal()
         # Leave the generator where the online plan left it (see the module docstring).
         rng.bit_generator.state = ep.rng_state
-        if hasattr(env, "plan_result"):
-            from contactbench.planners.result import PlanResult, PlanStatus
-
-            try:
-                status = PlanStatus(ep.planner.status)
-            except ValueError:
-                status = None
-            if status is not None:
-                stats = dict(ep.planner.stats)
-                if ep.planner.time_s is not None:
-                    stats["time_s"] = ep.planner.time_s
-                env.plan_result = PlanResult(status, None, stats, [f"from bank {ds.info.root}"])
-        return nominal
+        p = ep.planner
+        return replace(ep.nominal(), provenance=Provenance(
+            p.name, p.params, p.status, p.iterations, p.stats, p.time_s,
+            source=f"bank {ds.info.root}"))
 
 
-__all__ = ["NAMED_BANK_EPISODES", "BankProvider", "ensure_named_bank", "home", "is_bank",
+__all__ = ["NAMED_BANK_EPISODES", "BankProvider", "ensure_named_bank", "home",
            "named_bank_dir"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -24,7 +24,6 @@ from contactbench.datasets.schema import (
     env_version,
     nominal_features,
     rollout_features,
-    to_jsonable,
 )
 from contactbench.envs.nominal import NominalTrajectory
 from contactbench.evaluation import run_episode
@@ -98,33 +97,15 @@ def _is_time(key: str) -> bool:
 
 
 def planner_record(env: gym.Env, reset_s: float) -> PlannerRecord:
-    """The :class:`PlannerRecord` of the nominal ``env`` planned at its last reset (online)."""
+    """The :class:`PlannerRecord` of the nominal ``env`` got at its last reset (its provenance)."""
     base = env.unwrapped
     version = contactbench.__version__
-    plan = getattr(base, "plan_result", None)
-    if plan is not None:
-        from contactbench.envs.tasks.pivot import CONTACT_OFFSET, PLAN_MU_MNP
-        from contactbench.planners.pivot import PivotProblem
-
-        hat = base.context_hat
-        # The request PivotEnv.plan_nominal makes (through cached_plan).
-        problem = PivotProblem(object=hat.object, mass=float(hat.object_mass),
-                               mu_env=float(hat.mu_env), mu_mnp=PLAN_MU_MNP,
-                               contact_offset=CONTACT_OFFSET[hat.object])
-        params = {f.name: to_jsonable(getattr(problem, f.name)) for f in fields(problem)
-                  if f.init}
-        stats = {k: to_jsonable(v) for k, v in plan.stats.items() if not _is_time(k)}
-        iters = plan.stats.get("outer_iters")
-        return PlannerRecord("stocs-pivot-2d", version, params, plan.status.value,
-                             None if iters is None else int(iters), stats,
-                             float(plan.stats.get("time_s", reset_s)))
-    script = getattr(base, "script", None)
-    if script is not None:
-        # The scripted controller always returns its trajectory: there is nothing to fail.
-        return PlannerRecord("scripted-insertion", version, to_jsonable(script), "SUCCESS",
-                             None, {}, reset_s)
-    return PlannerRecord(f"{type(base).__name__}.plan_nominal", version, {}, "SUCCESS", None,
-                         {}, reset_s)
+    prov = base.nominal.provenance
+    if prov is None:
+        return PlannerRecord(f"{type(base).__name__}.plan_nominal", version, {}, "SUCCESS", None,
+                             {}, reset_s)
+    return PlannerRecord(prov.planner, version, dict(prov.params), prov.status, prov.iterations,
+                         dict(prov.stats), reset_s if prov.time_s is None else prov.time_s)
 
 
 def nominal_frames(nom: NominalTrajectory, knots: np.ndarray | None = None

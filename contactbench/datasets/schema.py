@@ -30,7 +30,6 @@ logical shape the reader restores.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -40,6 +39,8 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+
+from contactbench.envs.nominal import to_jsonable
 
 SCHEMA_VERSION = 1
 FORMAT = "contactbench-dataset"
@@ -224,24 +225,6 @@ CB_EPISODE_SCHEMA = pa.schema([
     pa.field("outcome", pa.string()),  # JSON (rollouts: success, return, ...) or null
     pa.field("final_observation", pa.list_(pa.float32())),  # rollouts: obs after the last step
 ])
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Dataclasses, numpy arrays and scalars, tuples -> plain JSON values (floats exact)."""
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {f.name: to_jsonable(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                if f.init}
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, Mapping):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, float | int | str | bool) or obj is None:
-        return obj
-    return repr(obj)
 
 
 def canonical_json(obj: Any) -> str:

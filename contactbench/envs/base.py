@@ -35,6 +35,7 @@ from contactbench.envs.providers import make_provider
 from contactbench.envs.sim.backend import PhysicsConfig, SimBackend
 from contactbench.envs.sim.panda import ImpedanceGains, Panda
 from contactbench.envs.spec import CONTACTS, KEYPOINTS, WINDOW, FeatureSpec, TaskSpec
+from contactbench.geometry.transforms import integrate, twist_between
 
 # The presets of Table 7.3, as feature groups (FeatureSpec.group). "Nominal command"
 # goes with the pose features and "command residual" with the wrench ones, as
@@ -179,33 +180,6 @@ def resolve_features(obs_features: str | Sequence[str],
                              f"{FEATURE_GROUP_ORDER} (or a preset in {tuple(FEATURE_PRESETS)})")
     return tuple(f.key for g in FEATURE_GROUP_ORDER if g in groups
                  for f in features if f.group == g)
-
-
-def integrate(pose: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
-    """Euler step of a pose (7,) by a world twist (6,): p += v dt, R <- exp(w dt) R."""
-    out = np.array(pose, dtype=np.float64)
-    out[:3] += np.asarray(twist[:3], dtype=np.float64) * dt
-    # Scalar math: this runs every env step, where numpy's per-call cost dominates.
-    rx, ry, rz = float(twist[3]) * dt, float(twist[4]) * dt, float(twist[5]) * dt
-    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if angle > 0:
-        k = math.sin(0.5 * angle) / angle
-        x1, y1, z1, w1 = rx * k, ry * k, rz * k, math.cos(0.5 * angle)
-        x2, y2, z2, w2 = (float(v) for v in pose[3:])
-        x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
-        y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
-        z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
-        w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
-        n = math.sqrt(x * x + y * y + z * z + w * w)
-        out[3], out[4], out[5], out[6] = x / n, y / n, z / n, w / n
-    return out
-
-
-def twist_between(a: np.ndarray, b: np.ndarray, dt: float) -> np.ndarray:
-    """World twist (6,) that :func:`integrate` turns ``a`` into ``b`` with (up to rounding)."""
-    ta, tb = F.pose_matrix(a), F.pose_matrix(b)
-    w = F.rotvec(tb[:3, :3] @ ta[:3, :3].T)
-    return np.r_[(b[:3] - a[:3]) / dt, w / dt]
 
 
 class NominalTaskEnv(gym.Env):

@@ -1,6 +1,6 @@
 """Geometry core: poses, meshes and assets, point clouds, SDF grids and closest-point queries.
 
-Knows nothing of planners, environments or policies (see DESIGN.md).
+Knows nothing of planners, environments or policies: they build on it, never the reverse.
 """
 
 from contactbench.geometry.assets import asset_spec, get_mesh, list_assets

@@ -31,7 +31,27 @@ Conventions
   pi) the sign is still ill-conditioned, so compare rotations with
   :func:`quat_angle` or :func:`pose_distance`, not element-wise.
 * Every public function checks shapes and finiteness and raises ``ValueError``
-  saying what it expected and what it got. NaN and inf are rejected.
+  saying what it expected and what it got. NaN and inf are rejected. The
+  unchecked fast variants below are the exception.
+
+Unchecked fast variants
+-----------------------
+For hot loops (env steps, feature extraction) this module also exports the
+kernels of :mod:`contactbench.geometry._pose_kernels`. They skip all checks,
+do not normalise or canonicalise quaternions, and keep a fixed arithmetic so
+rollouts replay bit for bit:
+
+* on ``(..., 7)`` / ``(7,)`` poses: :func:`pose_matrix` (to 4x4),
+  :func:`compose`, :func:`invert`, :func:`pose` (position and rotation
+  vector), :func:`integrate` (Euler step by a world twist) and
+  :func:`twist_between` (its inverse);
+* on ``(..., 4, 4)`` transforms: :func:`inverse`, :func:`relative`
+  (``a^-1 b``), :func:`vectorize` (rotation vector and translation),
+  :func:`matrix_pose` (one ``(4, 4)`` to a ``(7,)`` pose) and
+  :func:`matrix_transform_points` (``(N, 3)`` points, every point under every
+  transform); :func:`rotvec` on ``(..., 3, 3)`` rotation matrices;
+  :func:`quat_matrix` on one quaternion, with Bullet's arithmetic (the
+  simulator's poses go through it).
 """
 
 from __future__ import annotations
@@ -39,33 +59,60 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from contactbench.geometry._pose_kernels import (
+    compose,
+    integrate,
+    inverse,
+    invert,
+    matrix_pose,
+    pose,
+    pose_matrix,
+    quat_matrix,
+    relative,
+    rotvec,
+    twist_between,
+    vectorize,
+)
+from contactbench.geometry._pose_kernels import transform_points as matrix_transform_points
+
 __all__ = [
     "DISTURBANCE_ORDER",
     "check_poses",
+    "compose",
     "euler_to_quat",
     "identity_pose",
+    "integrate",
+    "inverse",
+    "invert",
     "make_pose",
+    "matrix_pose",
     "matrix_to_pose",
     "matrix_to_quat",
     "matrix_to_rotvec",
     "matrix_to_se2",
+    "matrix_transform_points",
     "perturb_pose",
+    "pose",
     "pose_compose",
     "pose_difference",
     "pose_distance",
     "pose_disturbances",
     "pose_inverse",
+    "pose_matrix",
     "pose_to_matrix",
     "quat_angle",
     "quat_canonicalize",
     "quat_conjugate",
     "quat_inverse",
+    "quat_matrix",
     "quat_multiply",
     "quat_normalize",
     "quat_rotate",
     "quat_to_euler",
     "quat_to_matrix",
     "quat_to_rotvec",
+    "relative",
+    "rotvec",
     "rotvec_to_matrix",
     "rotvec_to_quat",
     "se2_compose",
@@ -76,6 +123,8 @@ __all__ = [
     "se3_to_se2",
     "split_pose",
     "transform_points",
+    "twist_between",
+    "vectorize",
     "wrap_angle",
     "xz_to_se3",
 ]

@@ -26,6 +26,7 @@ from types import MappingProxyType
 from typing import Any
 
 from contactbench.envs.context import PERTURBATIONS, SPLITS
+from contactbench.envs.registry import ENVS
 from contactbench.evaluation import episode_seeds
 
 #: Seeds are 31-bit, as :func:`contactbench.evaluation.episode_seeds` makes them.
@@ -180,30 +181,31 @@ class Protocol:
                          for k, e in self.envs.items()}}
 
 
-#: The leaderboard's protocol: 50 episodes per condition, 300 per training seed.
+def _envs(smoke: bool) -> Mapping[str, EnvProtocol]:
+    """One entry per shipped env id, sized by its family's ProtocolSpec."""
+    out = {}
+    for e in ENVS:
+        p = e.task.protocol
+        out[e.id] = (EnvProtocol(e.id, 1, env_kwargs=p.smoke_kwargs,
+                                 verify_time_limit_s=p.smoke_time_limit_s) if smoke
+                     else EnvProtocol(e.id, p.episodes_per_condition))
+    return MappingProxyType(out)
+
+
+#: The leaderboard's protocol: each family's episodes per condition (50 for the thesis' tasks).
 STANDARD = Protocol(
     version="1",
     description="6 conditions (ID/OOD x none/narrow/wide), 50 episodes each, full task",
-    envs=MappingProxyType({
-        "contactbench/Insert-v0": EnvProtocol("contactbench/Insert-v0", 50),
-        "contactbench/Pivot-v0": EnvProtocol("contactbench/Pivot-v0", 50),
-    }),
+    envs=_envs(smoke=False),
 )
 
-#: A tiny protocol for tests and demos: one episode per condition, one geometry
-#: or object, so a verification takes seconds. Its scores are ranked only
-#: against each other (the version differs).
+#: A tiny protocol for tests and demos: one episode per condition, one variant
+#: (each family's smoke kwargs), so a verification takes seconds. Its scores are
+#: ranked only against each other (the version differs).
 SMOKE = Protocol(
     version="smoke-1",
-    description="smoke test: 6 conditions, 1 episode each, one peg / one object",
-    envs=MappingProxyType({
-        "contactbench/Insert-v0": EnvProtocol("contactbench/Insert-v0", 1,
-                                              env_kwargs={"geometries": ("rect_12",)},
-                                              verify_time_limit_s=300.0),
-        "contactbench/Pivot-v0": EnvProtocol("contactbench/Pivot-v0", 1,
-                                             env_kwargs={"objects": ("peg",)},
-                                             verify_time_limit_s=300.0),
-    }),
+    description="smoke test: 6 conditions, 1 episode each, one variant",
+    envs=_envs(smoke=True),
 )
 
 PROTOCOLS: Mapping[str, Protocol] = MappingProxyType({p.version: p for p in (STANDARD, SMOKE)})

@@ -73,7 +73,7 @@ from contactbench.geometry.assets import make_bottle, make_box, make_extrusion, 
 from contactbench.geometry.mesh import as_watertight
 from contactbench.geometry.pointcloud import PointCloud, planar_contour
 from contactbench.geometry.sdf import SDFGrid, build_sdf
-from contactbench.geometry.transforms import quat_to_matrix, xz_to_se3
+from contactbench.geometry.transforms import quat_to_matrix, transform_points, xz_to_se3
 from contactbench.planners import sip
 from contactbench.planners.result import PlanResult
 from contactbench.planners.stocs import (
@@ -719,7 +719,7 @@ def _to_plan(sp: StocsProblem, traj: StocsTrajectory) -> PivotPlan:
     for t in range(len(poses)):
         f = traj.contact_forces[t]
         keep = np.linalg.norm(f, axis=1) > ACTIVE_FORCE_N if len(f) else np.zeros(0, bool)
-        env_pts.append(traj.contact_points[t][keep] @ rots[t].T + poses[t, :3])
+        env_pts.append(transform_points(poses[t], traj.contact_points[t][keep]))
         env_f.append(f[keep].copy())
     return PivotPlan(
         times=traj.times.copy(), poses=poses.copy(), poses_planar=planar,

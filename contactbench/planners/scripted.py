@@ -15,6 +15,8 @@ from enum import Enum
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+from contactbench.geometry.transforms import matrix_pose
+
 
 @dataclass(frozen=True)
 class InsertionScript:
@@ -82,14 +84,12 @@ def min_jerk(s: float) -> float:
 
 
 def _pose_matrix(p: np.ndarray) -> np.ndarray:
+    # scipy's matrix (it normalises q), not transforms.pose_matrix: the two differ in the
+    # last bits, and Insert rollouts must replay their recordings bit for bit.
     t = np.eye(4)
     t[:3, :3] = Rotation.from_quat(p[3:]).as_matrix()
     t[:3, 3] = p[:3]
     return t
-
-
-def _pose(t: np.ndarray) -> np.ndarray:
-    return np.r_[t[:3, 3], Rotation.from_matrix(t[:3, :3]).as_quat()]
 
 
 def pre_insertion_pose(socket_pose: np.ndarray, peg_in_hand: np.ndarray, hole_top: float,
@@ -124,7 +124,7 @@ def pre_insertion_pose(socket_pose: np.ndarray, peg_in_hand: np.ndarray, hole_to
     target[:3, :3] = Rotation.from_euler("z", spin).as_matrix()
     target[2, 3] = hole_top + height
     peg = ts @ target
-    return _pose(peg @ np.linalg.inv(_pose_matrix(peg_in_hand))), _pose(peg)
+    return matrix_pose(peg @ np.linalg.inv(_pose_matrix(peg_in_hand))), matrix_pose(peg)
 
 
 class ScriptedInsertion:
@@ -181,7 +181,7 @@ class ScriptedInsertion:
         # Rotate about the peg tip, then translate by the tip's remaining error.
         step[:3, 3] = tip - step[:3, :3] @ tip + self.script.align_gain * (
             self.peg_target[:3, 3] - tip)
-        self.pre_insert = _pose(step @ _pose_matrix(self.pre_insert))
+        self.pre_insert = matrix_pose(step @ _pose_matrix(self.pre_insert))
         return float(np.linalg.norm(self.peg_target[:3, 3] - tip))
 
     def target(self, ee_speed: float, peg_pose: np.ndarray) -> np.ndarray | None:

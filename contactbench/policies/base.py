@@ -33,6 +33,11 @@ from contactbench.envs.base import ACTION_MODES, FEATURE_PRESETS
 
 MANIFEST = "policy.json"
 
+# An older run directory's policy.json may name an entry point that moved.
+_MOVED_ENTRY_POINTS = {
+    "contactbench.policies.ppo:load_trained": "contactbench.policies.runner:load_trained",
+}
+
 
 @runtime_checkable
 class Policy(Protocol):
@@ -107,7 +112,8 @@ class PolicyManifest:
                              f"got {obs!r}")
         if mode not in ACTION_MODES:
             raise ValueError(f"{path}: action_mode must be one of {ACTION_MODES}; got {mode!r}")
-        return cls(raw["entry_point"], obs, mode, str(raw.get("name", directory.name)))
+        entry = _MOVED_ENTRY_POINTS.get(raw["entry_point"], raw["entry_point"])
+        return cls(entry, obs, mode, str(raw.get("name", directory.name)))
 
 
 def _import_entry(entry_point: str, directory: Path):

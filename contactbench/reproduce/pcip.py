@@ -28,14 +28,18 @@ from typing import Any
 
 import numpy as np
 
-from contactbench.envs.registry import REGISTRY
+from contactbench.envs.registry import ENVS as REGISTERED
+from contactbench.envs.registry import task_spec
 from contactbench.evaluation import episode_seeds, evaluate
 from contactbench.paths import atomic_write_text
 from contactbench.policies import OpenLoopPolicy, load_policy
-from contactbench.policies.ppo import METHODS, Trainer, make_config
+from contactbench.policies.config import make_config
+from contactbench.policies.methods import METHODS
+from contactbench.policies.runner import Trainer
 from contactbench.stats import interval_estimates, iqm_per_task
 
-ENVS = ("contactbench/Insert-v0", "contactbench/Pivot-v0")
+# Every shipped family whose spec says it is in the PCIP figures.
+ENVS = tuple(e.id for e in REGISTERED if "7.7" in e.task.protocol.reproduce)
 ALL_METHODS = ("open-loop", *METHODS)
 # (figure, split, perturbation)
 CONDITIONS: tuple[tuple[str, str, str], ...] = (
@@ -61,7 +65,7 @@ class Cell:
 
 
 def _env_kwargs(env_id: str, budget: str) -> dict[str, Any]:
-    return dict(REGISTRY[env_id].smoke_kwargs) if budget == "smoke" else {}
+    return dict(task_spec(env_id).protocol.smoke_kwargs) if budget == "smoke" else {}
 
 
 def run(budget: str, out: Path, *, envs: Sequence[str] = ENVS,

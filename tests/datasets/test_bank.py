@@ -62,7 +62,9 @@ def test_pivot_bank_equals_online_and_reports_the_planner_status(tmp_path) -> No
     online = _make("contactbench/Pivot-v0", "online", **PIVOT)
     banked = _make("contactbench/Pivot-v0", f"bank:{root}", **PIVOT)
     _same_reset(online, banked, ep.seed, steps=3)
-    assert banked.unwrapped.plan_result.status.value == ep.planner.status
+    prov = banked.unwrapped.nominal.provenance
+    assert prov.status == ep.planner.status and prov.planner == ep.planner.name
+    assert prov.source == f"bank {root}" and dict(prov.stats) == ep.planner.stats
 
 
 def test_a_reset_the_bank_lacks_is_a_clear_error(insert_bank) -> None:

@@ -7,8 +7,8 @@ import pybullet as pb
 import pytest
 from scipy.spatial.transform import Rotation
 
+from contactbench.envs.sim.bullet import PybulletWorld as World
 from contactbench.envs.sim.panda import EE_LINK, HOME_Q, TORQUE_LIMITS, Panda
-from contactbench.envs.sim.world import World
 
 
 def exact_torque(robot: Panda, q_model: np.ndarray) -> np.ndarray:
@@ -19,10 +19,10 @@ def exact_torque(robot: Panda, q_model: np.ndarray) -> np.ndarray:
     q, qd = robot.joint_state()
     zero = [0.0] * 9
     lin, ang = pb.calculateJacobian(robot.body, EE_LINK, [0, 0, 0], q_model.tolist(), zero,
-                                    zero, physicsClientId=robot.cid)
+                                    zero, physicsClientId=robot.world.client)
     jac = np.vstack((np.asarray(lin)[:, :7], np.asarray(ang)[:, :7]))
     mass = np.asarray(pb.calculateMassMatrix(robot.body, q_model.tolist(),
-                                             physicsClientId=robot.cid))[:7, :7]
+                                             physicsClientId=robot.world.client))[:7, :7]
     minv = np.linalg.inv(mass)
     lam = np.linalg.inv(jac @ minv @ jac.T + 1e-6 * np.eye(6))
     k = robot.stiffness

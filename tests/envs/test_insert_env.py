@@ -13,6 +13,7 @@ import contactbench  # noqa: F401
 from contactbench.envs import features as F
 from contactbench.envs.context import Uniform, sample_outside
 from contactbench.envs.tasks.insert import DISTRIBUTIONS, SDF_EPS, InsertEnv, peg_sdf
+from contactbench.geometry.assets import INDUSTREAL
 from tests.envs.helpers import run_open_loop
 
 
@@ -55,10 +56,16 @@ def test_perturbation_changes_only_the_observed_context():
     none.close()
 
 
+def _goal(ctx) -> np.ndarray:
+    """The peg's pose on the floor of the context's socket (7,)."""
+    floor = INDUSTREAL[ctx.geometry].hole_bottom_z_m
+    return F.compose(ctx.socket_pose, F.pose((0, 0, floor), (0, 0, 0)))
+
+
 def test_success_and_sdf_reward_on_hand_built_states(env):
     env.reset(seed=0)
     peg = env.scene.peg
-    goal = env.goal_pose
+    goal = _goal(env.context)
     env.world.set_pose(peg, goal[:3], goal[3:])
     ev = env._evaluate()
     assert ev["success"] and abs(ev["tip_height_m"]) < 1e-9
@@ -127,7 +134,7 @@ def test_nominal_records_contacts_wrenches_and_integrates(env):
     pts = nom.contact_points[-1][nom.contact_mask[-1] > 0]
     assert np.min(np.linalg.norm(pts - tip_in_ee, axis=1)) < 0.012
     # The goal is the peg's pose on the floor of the observed socket.
-    assert np.allclose(nom.goal, env.goal_pose)
+    assert np.allclose(nom.goal, _goal(env.context_hat))
 
 
 def test_open_loop_succeeds_and_a_wrong_nominal_fails():

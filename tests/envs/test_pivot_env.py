@@ -15,6 +15,7 @@ from contactbench.envs.tasks.pivot import (
     DISTRIBUTIONS,
     TIME_SCALE,
     PivotEnv,
+    cached_plan,
     pusher_frame,
 )
 from tests.envs.helpers import run_open_loop
@@ -66,8 +67,12 @@ def test_success_and_angle_reward_on_hand_built_states(env):
 
 def test_nominal_follows_the_plan_with_the_force_lead(env):
     env.reset(seed=1)
-    nom, plan = env.nominal, env.plan_result.trajectory
-    assert env.plan_result.status.value == "SUCCESS"
+    hat = env.context_hat
+    res = cached_plan(hat.object, float(hat.object_mass), float(hat.mu_env))
+    nom, plan = env.nominal, res.trajectory
+    assert res.status.value == "SUCCESS" and nom.provenance.status == "SUCCESS"
+    assert nom.provenance.planner == "stocs-pivot-2d"
+    assert nom.provenance.iterations == res.stats["outer_iters"]
     tb = F.pose_matrix(env.context.block_pose)
     _, edge = pusher_frame(env.context.block_pose)
     tips = F.transform_points(F.pose_matrix(nom.ee_poses), edge[None])[:, 0]

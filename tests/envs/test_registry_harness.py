@@ -23,7 +23,8 @@ def test_registry_table_is_the_gymnasium_registry():
 
 
 def _make(env_id: str, **kwargs):
-    return gym.make(env_id, disable_env_checker=True, **REGISTRY[env_id].smoke_kwargs, **kwargs)
+    smoke = REGISTRY[env_id].task.protocol.smoke_kwargs
+    return gym.make(env_id, disable_env_checker=True, **smoke, **kwargs)
 
 
 def _equal_obs(a: dict, b: dict) -> bool:

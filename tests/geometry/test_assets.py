@@ -11,8 +11,10 @@ import pytest
 import trimesh
 
 from contactbench.geometry import assets as A
+from contactbench.geometry.assets._build import _round_segments
 
-# REFERENCE.md, IndustReal table, typed in here independently of the module (mm).
+# IndustReal dimension table (Tang, Lin et al. 2023), typed in here independently of the
+# module (mm).
 TABLE_MM = {
     ("round", 8): (7.986, 8.1, 0.114),
     ("round", 12): (11.983, 12.2, 0.217),
@@ -25,7 +27,17 @@ PEG_LENGTH, HOLE_HEIGHT, HOLE_DEPTH = 0.050, 0.028, 0.023
 TOL = A.FACET_TOLERANCE_M
 EXACT = 1e-9  # float round-off on mm-sized coordinates
 
-STOCS_DIR = Path(os.environ.get("CONTACTBENCH_TEST_STOCS3D", "/work/shared/assets/stocs3d"))
+
+def _stocs3d_dir() -> Path | None:
+    """The STOCS-3D meshes named by $CONTACTBENCH_ASSETS_DIR (the folder or its parent)."""
+    raw = os.environ.get(A.ASSETS_DIR_ENV)
+    if not raw:
+        return None
+    root = Path(raw).expanduser()
+    return root / "stocs3d" if (root / "stocs3d").is_dir() else root
+
+
+STOCS_DIR = _stocs3d_dir()
 
 
 def first_hits(mesh: trimesh.Trimesh, origins, directions) -> np.ndarray:
@@ -224,7 +236,7 @@ def test_round_facet_error_is_below_tolerance():
         if d.kind != "round":
             continue
         for r in (d.peg_size_m / 2, d.hole_size_m / 2):
-            n = A._round_segments(r)
+            n = _round_segments(r)
             assert n >= 128 and n % 8 == 0
             assert r * (1 - math.cos(math.pi / n)) <= TOL < 5e-6
 
@@ -314,7 +326,8 @@ def test_missing_assets_dir_is_explained(monkeypatch, tmp_path):
         A.get_mesh("stocs3d:mustard", assets_dir=tmp_path)
 
 
-@pytest.mark.skipif(not STOCS_DIR.is_dir(), reason=f"STOCS-3D meshes not at {STOCS_DIR}")
+@pytest.mark.skipif(STOCS_DIR is None or not STOCS_DIR.is_dir(),
+                    reason=f"set {A.ASSETS_DIR_ENV} to the STOCS-3D meshes (or their parent)")
 def test_stocs3d_scans(monkeypatch):
     mustard = A.get_mesh("stocs3d:mustard", assets_dir=STOCS_DIR)
     assert mustard.is_watertight and mustard.is_winding_consistent and mustard.volume > 0
@@ -325,7 +338,8 @@ def test_stocs3d_scans(monkeypatch):
     assert cube.is_watertight and np.allclose(cube.extents, 0.05)  # STOCS-3D scale 0.05
     assert cube.volume == pytest.approx(0.05**3)
     # The env var may point at the folder or at its parent.
-    monkeypatch.setenv(A.ASSETS_DIR_ENV, str(STOCS_DIR.parent))
+    parent = STOCS_DIR.parent if STOCS_DIR.name == "stocs3d" else STOCS_DIR
+    monkeypatch.setenv(A.ASSETS_DIR_ENV, str(parent))
     plane = A.get_mesh("stocs3d:plane")
     assert plane.bounds[1][2] == pytest.approx(0.0) and plane.extents[2] == pytest.approx(0.25)
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from contactbench.geometry import transforms as T
 from contactbench.geometry.transforms import (
     DISTURBANCE_ORDER,
     euler_to_quat,
@@ -838,3 +839,55 @@ def test_bad_bottom_rows_raise():
     m2[1, 2, 2] = 2.0
     with pytest.raises(ValueError, match=r"bottom row \[0, 0, 1\].*at batch index \(1,\)"):
         matrix_to_se2(m2)
+
+
+# --------------------------------------------------------------------------- unchecked kernels
+
+
+def test_unchecked_kernels_agree_with_checked_functions(rng):
+    a, b = random_poses(rng, 16), random_poses(rng, 16)
+    ta, tb = T.pose_matrix(a), T.pose_matrix(b)
+    np.testing.assert_allclose(ta, pose_to_matrix(a), atol=ATOL)
+    np.testing.assert_allclose(T.inverse(ta), pose_to_matrix(pose_inverse(a)), atol=ATOL)
+    np.testing.assert_array_equal(T.inverse(ta[3]), T.inverse(ta)[3])
+    np.testing.assert_allclose(T.relative(ta, tb), np.linalg.inv(ta) @ tb, atol=1e-10)
+    pts = rng.normal(size=(5, 3))
+    np.testing.assert_allclose(T.matrix_transform_points(ta, pts), transform_points(a, pts),
+                               atol=ATOL)
+    v = T.vectorize(ta)
+    np.testing.assert_allclose(v[:, 3:], a[:, :3], atol=0)
+    np.testing.assert_allclose(rotvec_to_matrix(v[:, :3]), ta[:, :3, :3], atol=1e-10)
+    for i in range(4):
+        assert_same_rotation(T.compose(a[i], b[i])[3:], pose_compose(a[i], b[i])[3:])
+        np.testing.assert_allclose(T.compose(a[i], b[i])[:3], pose_compose(a[i], b[i])[:3],
+                                   atol=ATOL)
+        np.testing.assert_allclose(T.pose_matrix(T.invert(a[i])),
+                                   pose_to_matrix(pose_inverse(a[i])), atol=ATOL)
+        np.testing.assert_array_equal(T.matrix_pose(ta[i])[:3], a[i, :3])
+        assert_same_rotation(T.matrix_pose(ta[i])[3:], a[i, 3:])
+    r = rng.normal(size=3)
+    np.testing.assert_allclose(T.pose([1.0, 2.0, 3.0], r),
+                               make_pose([1.0, 2.0, 3.0], rotvec_to_quat(r)), atol=ATOL)
+
+
+def test_rotvec_kernel_near_zero_and_pi():
+    for r in ([1e-9, 0.0, 0.0], [0.0, np.pi - 1e-9, 0.0], [0.3, -0.4, 1.2]):
+        m = Rotation.from_rotvec(r).as_matrix()
+        got = T.rotvec(m)
+        np.testing.assert_allclose(rotvec_to_matrix(got), m, atol=1e-8)
+        np.testing.assert_allclose(np.linalg.norm(got), np.linalg.norm(r), atol=1e-8)
+
+
+def test_integrate_and_twist_between_invert_each_other(rng):
+    dt = 0.004
+    for p in random_poses(rng, 8):
+        twist = rng.normal(size=6)
+        q = T.integrate(p, twist, dt)
+        np.testing.assert_allclose(q[:3], p[:3] + twist[:3] * dt, atol=ATOL)
+        assert np.linalg.norm(q[3:]) == pytest.approx(1.0, abs=1e-15)
+        # R <- exp(w dt) R: the rotation advances in the world frame.
+        expected = rotvec_to_matrix(twist[3:] * dt) @ quat_to_matrix(p[3:])
+        np.testing.assert_allclose(quat_to_matrix(q[3:]), expected, atol=1e-12)
+        np.testing.assert_allclose(T.twist_between(p, q, dt), twist, atol=1e-8)
+    p = random_poses(rng, 1)[0]
+    np.testing.assert_array_equal(T.integrate(p, np.zeros(6), dt), p)

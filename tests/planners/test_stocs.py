@@ -17,7 +17,7 @@ from contactbench.planners.stocs import (
     StocsProblem,
     plan,
 )
-from contactbench.planners.stocs_check import check_trajectory
+from contactbench.planners.stocs.check import check_trajectory
 
 A = 0.05  # cube edge, m
 MASS = 0.1
@@ -112,8 +112,7 @@ def test_checker_rejects_friction_outside_the_cone(cube_result):
 def test_checker_rejects_force_at_points_off_the_floor(cube_result):
     # The thesis' epsilon_gap (section 4.3.2, 1e-4 N m per pair on average):
     # the supporting points of a knot lifted 2 mm off the floor keep their
-    # forces (f_n * phi about 5e-4 N m each), which the former 1e-2 N m
-    # per-knot sum passed.
+    # forces (f_n * phi about 5e-4 N m each): over eps_gap, under 1e-2 N m summed per knot.
     prob, res = cube_result
     t = 3
     assert res.trajectory.contact_forces[t][:, 2].sum() > 0.5

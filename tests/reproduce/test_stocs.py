@@ -15,13 +15,17 @@ from typer.testing import CliRunner
 
 from contactbench.cli import app
 from contactbench.geometry import closest_points, get_mesh
+from contactbench.geometry.transforms import quat_to_matrix
 from contactbench.planners.result import PlanResult, PlanStatus
 from contactbench.planners.stocs import StocsProblem
 from contactbench.reproduce import stocs
 from contactbench.reproduce.stocs import load_tasks, planar_contour, run_tasks, select_tasks
+from contactbench.reproduce.stocs import run as stocs_run
 
-STOCS_DIR = Path(os.environ.get("CONTACTBENCH_TEST_STOCS3D", "/work/shared/assets/stocs3d"))
-FACTS = STOCS_DIR / "tasks_facts.json"
+# The STOCS-3D assets folder, read at import: the _no_assets fixture clears the variable.
+_ASSETS = os.environ.get("CONTACTBENCH_ASSETS_DIR")
+STOCS_DIR = Path(_ASSETS) if _ASSETS else None
+FACTS = STOCS_DIR / "tasks_facts.json" if STOCS_DIR else None
 
 # Thesis Tables 4.1 / 4.2 typed in independently of the YAML: (# Point, iters, index pts, s).
 THESIS = {
@@ -97,7 +101,8 @@ def test_every_task_works_without_the_assets_and_says_how_it_differs(tasks):
         assert len(t.stand_in) > 40, f"{t.name}: say how the stand-in differs"
 
 
-@pytest.mark.skipif(not FACTS.is_file(), reason="STOCS-3D task facts not available")
+@pytest.mark.skipif(FACTS is None or not FACTS.is_file(),
+                    reason="CONTACTBENCH_ASSETS_DIR unset or without tasks_facts.json")
 def test_fact_tasks_use_the_facts(tasks):
     facts = json.loads(FACTS.read_text())
     for name, key in FACT_TASKS.items():
@@ -162,56 +167,91 @@ def test_minimal_file_loads(tmp_path):
     assert dataclasses.is_dataclass(t) and t.__dataclass_params__.frozen
 
 
-def test_the_brief_example_message(tmp_path):
+def test_the_message_names_file_task_field_expectation_and_value(tmp_path):
+    path = _write(tmp_path, _set(_minimal(), "mu_env", "abc"))
     with pytest.raises(ValueError) as err:
-        load_tasks(_write(tmp_path, _set(_minimal(), "mu_env", "abc")))
-    assert str(err.value) == ("task 'plane_box_push': field 'mu_env' must be a number >= 0; "
-                              "got 'abc'")
+        load_tasks(path)
+    assert str(err.value) == (f"tasks file {path}, task 'plane_box_push', field 'mu_env': "
+                              "expected a number >= 0; got 'abc'")
+
+
+def test_an_unknown_field_in_the_shipped_file_lists_the_allowed_ones(tmp_path):
+    data = yaml.safe_load(stocs.DEFAULT_TASKS_FILE.read_text())
+    koala = next(t for t in data["tasks"] if t["name"] == "plane_koala_pivot")
+    koala["time_limit"] = 60
+    path = tmp_path / "stocs_tasks.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ValueError) as err:
+        load_tasks(path)
+    assert str(err.value).startswith(
+        f"tasks file {path}, task 'plane_koala_pivot', field 'time_limit': unknown field; "
+        "allowed fields are name, table, object, environment, start, goal, ")
 
 
 @pytest.mark.parametrize(("field", "value", "expect"), [
-    ("mass", -1.0, "field 'mass' must be a number > 0"),
-    ("mu_mnp", True, "field 'mu_mnp' must be a number"),
-    ("start", [0, 0, 0, 0, 0, 1], "field 'start' must be 7 numbers"),
-    ("goal", [0, 0, 0, 0, 0, 0, 0], "field 'goal' must be 7 numbers"),
-    ("knots", 1.5, "field 'knots' must be an integer >= 2"),
-    ("table", "4.3", "field 'table' must be one of '4.1', '4.2'"),
-    ("dynamics", "dynamic", "field 'dynamics' must be one of"),
-    ("settle", "yes", "field 'settle' must be one of"),
-    ("mu_envv", 0.5, "unknown field 'mu_envv'"),
-    ("mu_env", _DELETE, "field 'mu_env' is missing"),
-    ("object.cloud_resolution_m", _DELETE, "field 'object.cloud_resolution_m' is missing"),
-    ("object.cloud_resolution_m", 0.0, "field 'object.cloud_resolution_m' must be a number > 0"),
+    ("mass", -1.0, "field 'mass': expected a number > 0; got -1.0"),
+    ("mu_mnp", True, "field 'mu_mnp': expected a number >= 0; got True"),
+    ("start", [0, 0, 0, 0, 0, 1],
+     "field 'start': expected 7 numbers [x, y, z, qx, qy, qz, qw]; got [0.0, 0.0"),
+    ("goal", [0, 0, 0, 0, 0, 0, 0], "field 'goal': expected 7 numbers [x, y, z, qx, qy, qz, "
+     "qw] with a non-zero quaternion"),
+    ("knots", 1.5, "field 'knots': expected an integer >= 2; got 1.5"),
+    ("table", "4.3", "field 'table': expected one of '4.1', '4.2'; got '4.3'"),
+    ("table", 4.2, "field 'table': expected one of '4.1', '4.2'; got 4.2"),
+    ("dynamics", "dynamic", "field 'dynamics': expected one of 'quasi_static', "
+     "'quasi_dynamic'; got 'dynamic'"),
+    ("settle", "yes", "field 'settle': expected one of 'never', 'always', 'fallback', 'rest'"),
+    ("mu_envv", 0.5, "field 'mu_envv': unknown field; allowed fields are name, table, "),
+    ("mu_env", _DELETE, "field 'mu_env': required field is missing; given fields are "),
+    ("object.cloud_resolution_m", _DELETE,
+     "field 'object.cloud_resolution_m': required field is missing; given fields are asset"),
+    ("object.cloud_resolution_m", 0.0,
+     "field 'object.cloud_resolution_m': expected a number > 0; got 0.0"),
     ("object.fallback", {"asset": "cube", "pose": {"rotation": [0, 0, 0, 0]}},
-     "field 'object.fallback.pose.rotation' must be 4 numbers"),
-    ("object.scale", [1, 1], "field 'object.scale' must be a positive number or 3"),
-    ("environment.bounds", [[0, 0, 0], [1, -1, 1]], "field 'environment.bounds' must be"),
-    ("environment", "plane", "field 'environment' must be a mapping"),
+     "field 'object.fallback.pose.rotation': expected 4 numbers [qx, qy, qz, qw] with a "
+     "non-zero norm"),
+    ("object.fallback", 3, "field 'object.fallback': expected a non-empty string or a mapping "
+     "(fields: asset, scale, pose, resolution_m) or null; got 3"),
+    ("object.fallback", {"assett": "cube"},
+     "field 'object.fallback.assett': unknown field; allowed fields are asset, scale, pose, "
+     "resolution_m"),
+    ("object.scale", [1, 1], "field 'object.scale': expected a list of 3 numbers > 0"),
+    ("object.scale", -1, "field 'object.scale': expected a number > 0; got -1"),
+    ("environment.bounds", [[0, 0, 0], [1, -1, 1]],
+     "field 'environment.bounds': expected [[xmin, ymin, zmin], [xmax, ymax, zmax]] with "
+     "max > min"),
+    ("environment", "plane", "field 'environment': expected a mapping (fields: asset, "
+     "sdf_resolution_m, "),
     ("manipulator_contact.normals", [[0, 1, 0], [0, 1, 0]],
-     "field 'manipulator_contact.normals' must be a list of 1 rows"),
-    ("manipulator_contact.points", [], "field 'manipulator_contact.points' must be a list"),
+     "field 'manipulator_contact.normals': expected a list of 1 non-zero normals"),
+    ("manipulator_contact.points", [],
+     "field 'manipulator_contact.points': expected a list of 1 or more lists of 3 numbers"),
+    ("manipulator_contact.points", [[0, 0]],
+     "field 'manipulator_contact.points[0]': expected a list of 3 numbers; got [0, 0]"),
     ("inertia", [[1, 0, 0], [0, -1, 0], [0, 0, 1]],
-     "field 'inertia' must be a symmetric positive-definite"),
-    ("inertia", [[1, 2, 0], [0, 1, 0], [0, 0, 1]], "field 'inertia' must be a symmetric"),
-    ("oracle", {"d_max": 0}, "field 'oracle.d_max' must be a number > 0"),
-    ("thesis", {"points": 1.5}, "field 'thesis.points' must be an integer >= 1"),
-    ("mu_strategy", "probing", "field 'mu_strategy' must be one of 'adaptive', 'monotone'"),
-    ("proximal_weight", -1.0, "field 'proximal_weight' must be a number >= 0"),
+     "field 'inertia': expected a symmetric positive-definite 3 x 3 matrix"),
+    ("inertia", [[1, 2, 0], [0, 1, 0], [0, 0, 1]], "field 'inertia': expected a symmetric"),
+    ("oracle", {"d_max": 0}, "field 'oracle.d_max': expected a number > 0; got 0"),
+    ("thesis", {"points": 1.5}, "field 'thesis.points': expected an integer >= 1; got 1.5"),
+    ("mu_strategy", "probing",
+     "field 'mu_strategy': expected one of 'adaptive', 'monotone'; got 'probing'"),
+    ("proximal_weight", -1.0, "field 'proximal_weight': expected a number >= 0; got -1.0"),
+    ("row", " ", "field 'row': expected a non-empty string; got ' '"),
 ])
 def test_malformed_task_names_task_and_field(tmp_path, field, value, expect):
+    path = _write(tmp_path, _set(_minimal(), field, value))
     with pytest.raises(ValueError) as err:
-        load_tasks(_write(tmp_path, _set(_minimal(), field, value)))
+        load_tasks(path)
     msg = str(err.value)
-    assert msg.startswith("task 'plane_box_push': "), msg
-    assert expect in msg, msg
+    assert msg.startswith(f"tasks file {path}, task 'plane_box_push', {expect}"), msg
 
 
 def test_planar_tasks_need_a_contour_and_3_numbers(tmp_path):
     planar = _set(_minimal(), "planar", True)
-    with pytest.raises(ValueError, match="field 'start' must be 3 numbers"):
+    with pytest.raises(ValueError, match=r"field 'start': expected 3 numbers \[x, z, theta\]"):
         load_tasks(_write(tmp_path, planar))
     planar = _set(_set(planar, "start", [0, 0, 0]), "goal", [0.1, 0, 0])
-    with pytest.raises(ValueError, match=r"field 'object\.planar_contour' must be true"):
+    with pytest.raises(ValueError, match=r"field 'object\.planar_contour': expected true"):
         load_tasks(_write(tmp_path, planar))
 
 
@@ -223,12 +263,31 @@ def test_file_level_errors(tmp_path):
     with pytest.raises(ValueError, match="not valid YAML"):
         load_tasks(bad)
     bad.write_text("- 1\n- 2\n")
-    with pytest.raises(ValueError, match="'tasks:' list"):
+    with pytest.raises(ValueError, match=r"bad\.yaml: expected a mapping \(fields: tasks, "
+                       r"version\); got \[1, 2\]"):
         load_tasks(bad)
-    with pytest.raises(ValueError, match="task 'plane_box_push': field 'name' must be unique"):
+    bad.write_text("tasks: []\nversion: 2\n")
+    with pytest.raises(ValueError, match="field 'version': expected 1; got 2"):
+        load_tasks(bad)
+    with pytest.raises(ValueError, match="task 'plane_box_push', field 'name': expected a name "
+                       "no other task has; got 'plane_box_push', also task #1"):
         load_tasks(_write(tmp_path, _minimal(), _minimal()))
-    with pytest.raises(ValueError, match="task #1: field 'name'"):
+    with pytest.raises(ValueError, match="task #1, field 'name': expected a non-empty string; "
+                       "got 3"):
         load_tasks(_write(tmp_path, _set(_minimal(), "name", 3)))
+    with pytest.raises(ValueError, match="task #2: expected a mapping"):
+        load_tasks(_write(tmp_path, _minimal(), "plane"))
+
+
+def test_mesh_entries_take_a_name_or_a_mapping_and_one_or_three_scales(tmp_path):
+    task = _set(_set(_minimal(), "object.fallback", "cube"), "object.scale", 2)
+    task = _set(task, "environment.fallback", {"asset": "plane", "scale": [1, 2, 3],
+                                               "pose": {"rotation": [0, 0, 0, 2]}})
+    (t,) = load_tasks(_write(tmp_path, task))
+    assert t.object.fallback == stocs.MeshRef("cube") and t.object.mesh.scale == (2.0,) * 3
+    fb = t.environment.fallback
+    assert fb.scale == (1.0, 2.0, 3.0) and fb.rotation == (0.0, 0.0, 0.0, 1.0)
+    assert t.row == t.name and t.d_min == 1e-3 and t.contact_points == ((0.0, -0.025, 0.025),)
 
 
 def test_select_tasks(tasks):
@@ -280,7 +339,7 @@ def test_rest_settle_turns_a_planar_object_onto_supports_either_side_of_its_com(
     assert flat.start[2] == 0.0 and prob.start[2] != 0.0
     for pose in (prob.start, prob.goal):
         se3 = prob.se3(pose)
-        world = stocs.quat_to_matrix(se3[3:])
+        world = quat_to_matrix(se3[3:])
         pw = prob.cloud.points @ world.T + se3[:3]
         touching = pw[prob.env_sdf.value(pw) < 3e-4]
         com_x = (world @ prob.com + se3[:3])[0]
@@ -329,8 +388,8 @@ def test_planar_contour_is_the_section_with_outward_normals():
         planar_contour(get_mesh("cube").apply_translation((0, 1, 0)), 0.002)
 
 
-@pytest.mark.skipif(not (STOCS_DIR / "manipulands" / "cube").is_dir(),
-                    reason="STOCS-3D meshes not available")
+@pytest.mark.skipif(STOCS_DIR is None or not (STOCS_DIR / "manipulands" / "cube").is_dir(),
+                    reason="CONTACTBENCH_ASSETS_DIR unset or without the STOCS-3D meshes")
 def test_assets_dir_selects_the_scans(tasks, monkeypatch):
     t = tasks["plane_box_push"]
     obj, env, stand_in = t.meshes_used(STOCS_DIR)
@@ -381,7 +440,7 @@ def test_the_task_chooses_the_solver_settings(tasks, tmp_path, monkeypatch):
         seen.append((cfg.mu_strategy, cfg.proximal_weight))
         return PlanResult(PlanStatus.TIMEOUT, None, {"outer_iters": 0, "time_s": 1.0}, ["x"])
 
-    monkeypatch.setattr(stocs, "plan", spy)
+    monkeypatch.setattr(stocs_run, "plan", spy)
     run_tasks([_tiny(tasks), dataclasses.replace(_tiny(tasks), mu_strategy="monotone",
                                                  proximal_weight=3.0)], time_limit=5)
     assert seen == [("adaptive", 0.0), ("monotone", 3.0)]
@@ -391,12 +450,12 @@ def test_planner_failures_are_rows(tasks, monkeypatch):
     def boom(problem, cfg):
         raise RuntimeError("solver crashed")
 
-    monkeypatch.setattr(stocs, "plan", boom)
+    monkeypatch.setattr(stocs_run, "plan", boom)
     (row,) = run_tasks([_tiny(tasks)], time_limit=5)
     assert row["status"] == "ERROR" and "solver crashed" in row["diagnostics"][0]
     assert row["penetration_m"] is None and row["time_ratio"] is None
 
-    monkeypatch.setattr(stocs, "plan", lambda problem, cfg: PlanResult(
+    monkeypatch.setattr(stocs_run, "plan", lambda problem, cfg: PlanResult(
         PlanStatus.TIMEOUT, None, {"outer_iters": 2, "time_s": 5.0}, ["time limit"]))
     (row,) = run_tasks([_tiny(tasks)], time_limit=5)
     assert row["status"] == "TIMEOUT" and row["outer_iters"] == 2
@@ -413,7 +472,7 @@ def test_oracle_summary_as_figs_47_48(tmp_path):
     assert (mvo["oracle"], mvo["solved"], mvo["success_rate"]) == ("mvo", 1, 0.5)
     assert full["success_rate"] == 1.0 and full["common_tasks"] == ["a"]
     assert (mvo["index_points"], full["index_points"], full["index_points_all"]) == (10, 4, 5)
-    from contactbench.reproduce.stocs_plot import plot_oracles
+    from contactbench.reproduce.stocs.plot import plot_oracles
 
     assert plot_oracles([mvo, full], tmp_path / "o.png").read_bytes()[:4] == b"\x89PNG"
 
@@ -442,7 +501,7 @@ def test_cli_malformed_file_exits_2(tmp_path):
     path = _write(tmp_path, _set(_minimal(), "mu_env", "abc"))
     res = runner.invoke(app, ["reproduce", "stocs", "--tasks-file", str(path)])
     assert res.exit_code == 2
-    assert "field 'mu_env' must be a number >= 0" in " ".join(res.output.split())
+    assert "field 'mu_env': expected a number >= 0; got 'abc'" in " ".join(res.output.split())
 
 
 def test_cli_solver_settings_override_every_task(monkeypatch):
@@ -452,7 +511,7 @@ def test_cli_solver_settings_override_every_task(monkeypatch):
         seen.append((cfg.mu_strategy, cfg.proximal_weight))
         return PlanResult(PlanStatus.TIMEOUT, None, {"outer_iters": 0, "time_s": 1.0}, ["x"])
 
-    monkeypatch.setattr(stocs, "plan", spy)
+    monkeypatch.setattr(stocs_run, "plan", spy)
     args = ["reproduce", "stocs", "--tasks", "tilted_hole_peg_insert,plane_box_push",
             "--time-limit", "5"]
     assert runner.invoke(app, args).exit_code == 0

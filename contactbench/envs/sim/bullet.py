@@ -297,13 +297,8 @@ class PybulletWorld:
             pass
 
 
-def quat_matrix(q: Sequence[float]) -> np.ndarray:
-    """(3, 3) rotation of a quaternion [x, y, z, w], as Bullet computes it."""
-    return np.asarray(pb.getMatrixFromQuaternion(list(q)), dtype=np.float64).reshape(3, 3)
-
-
 def _rotate(q: Sequence[float], v: np.ndarray) -> np.ndarray:
-    return quat_matrix(q) @ v
+    return np.asarray(pb.getMatrixFromQuaternion(list(q)), dtype=np.float64).reshape(3, 3) @ v
 
 
 def _summary(cps: Sequence) -> ContactSummary:
@@ -322,4 +317,4 @@ def _summary(cps: Sequence) -> ContactSummary:
     return ContactSummary(a, b, n, f, d, f[:, None] * n + f1[:, None] * d1 + f2[:, None] * d2)
 
 
-__all__ = ["DATA_PATH", "PybulletWorld", "quat_matrix"]
+__all__ = ["DATA_PATH", "PybulletWorld"]

@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 from contactbench.envs.sim.backend import Link, SimBackend
+from contactbench.geometry.transforms import quat_matrix
 from contactbench.paths import home
 
 ARM_JOINTS = (0, 1, 2, 3, 4, 5, 6)
@@ -112,23 +113,10 @@ def wrench_in_frame(forces: np.ndarray, points: np.ndarray, frame: np.ndarray) -
     forces, points : (M, 3) world forces and where they act
     frame : (7,) pose
     """
-    r = quat_to_matrix(frame[3:])
+    r = quat_matrix(frame[3:])
     f = forces.sum(axis=0) if len(forces) else np.zeros(3)
     tau = np.cross(points - frame[:3], forces).sum(axis=0) if len(forces) else np.zeros(3)
     return np.r_[r.T @ f, r.T @ tau]
-
-
-def quat_to_matrix(q) -> np.ndarray:
-    """(3, 3) rotation of a quaternion [x, y, z, w], Bullet's formula (bit for bit)."""
-    x, y, z, w = (float(v) for v in q)
-    s = 2.0 / (x * x + y * y + z * z + w * w)
-    xs, ys, zs = x * s, y * s, z * s
-    wx, wy, wz = w * xs, w * ys, w * zs
-    xx, xy, xz = x * xs, x * ys, x * zs
-    yy, yz, zz = y * ys, y * zs, z * zs
-    return np.array([[1.0 - (yy + zz), xy - wz, xz + wy],
-                     [xy + wz, 1.0 - (xx + zz), yz - wx],
-                     [xz - wy, yz + wx, 1.0 - (xx + yy)]])
 
 
 @njit(cache=True)
@@ -264,13 +252,13 @@ class Panda:
         """
         rest = self.home if rest is None else np.asarray(rest, dtype=np.float64)
         target = np.asarray(pose, dtype=np.float64)
-        t_rot = quat_to_matrix(target[3:])
+        t_rot = quat_matrix(target[3:])
         q = rest.copy()
         lo, hi = np.asarray(Q_LOWER), np.asarray(Q_UPPER)
         for _ in range(iterations):
             self.world.reset_joints(self.body, ARM_JOINTS, q)
             ee = self.ee_pose()
-            rot = quat_to_matrix(ee[3:])
+            rot = quat_matrix(ee[3:])
             d = t_rot @ rot.T
             w = d[[2, 0, 1], [1, 2, 0]] - d[[1, 2, 0], [2, 0, 1]]
             err = np.r_[target[:3] - ee[:3], 0.5 * w]
@@ -359,4 +347,4 @@ class Panda:
         return wrench_in_frame(c.forces, c.points_a, ee)
 
 
-__all__ = ["HOME_Q", "LINKS", "ImpedanceGains", "Panda", "quat_to_matrix", "wrench_in_frame"]
+__all__ = ["HOME_Q", "LINKS", "ImpedanceGains", "Panda", "wrench_in_frame"]

@@ -11,8 +11,9 @@ from scipy.spatial.transform import Rotation
 
 from contactbench.envs import features as F
 from contactbench.envs.nominal import CONTACT_DISTANCE_M
-from contactbench.envs.sim.backend import Shape, SimBackend
+from contactbench.envs.sim.backend import Body, Shape, SimBackend
 from contactbench.envs.sim.panda import Panda
+from contactbench.envs.sim.scene import ParkedVariants, add_table, park_position
 from contactbench.envs.tasks.insert.context import InsertContext
 from contactbench.geometry.assets import INDUSTREAL, PegHoleDims, make_peg
 from contactbench.geometry.pointcloud import farthest_point_sampling, surface_points
@@ -22,6 +23,7 @@ DENSITY = 8000.0  # kg/m^3 (IndustReal)
 PEG_FRICTION, SOCKET_FRICTION = 1.0, 0.5  # IndustReal; pybullet multiplies the pair
 SOCKET_WALL = 0.010
 ROUND_SEGMENTS = 32
+PARK_SPACING = 2.0  # m between parked pairs
 # Peg tip 40 mm below the grasp frame: 21 mm of the peg sits between the
 # fingers and the fingertips stay 6 mm above the socket at full depth.
 GRASP_DEPTH = 0.040
@@ -113,35 +115,27 @@ class InsertScene:
 
     def __init__(self, world: SimBackend, robot: Panda, geometries: Sequence[str]) -> None:
         self.world, self.robot = world, robot
-        self.table = world.add_compound([Shape("box", (1.4, 1.2, 0.05), (0.2, 0.0, -0.025))],
-                                        rgba=(0.8, 0.75, 0.65, 1))
-        world.set_collision(robot.link("link1"), self.table, False)
-        self.pairs: dict[str, tuple[int, int]] = {}
+        self.table = add_table(world, robot.link("link1"))
+        self.pool = ParkedVariants(world)
+        self.pairs: dict[str, tuple[Body, Body]] = {}
         for i, g in enumerate(geometries):
             d = INDUSTREAL[g]
             socket = world.add_compound(socket_shapes(d), rgba=(0.3, 0.5, 0.8, 1),
-                                        position=self._park(i, 0.0))
+                                        position=park_position(i, 0.0, PARK_SPACING))
             peg = world.add_compound([peg_shape(d)], mass=DENSITY * peg_volume(d),
-                                     rgba=(0.9, 0.4, 0.2, 1), position=self._park(i, 0.5),
+                                     rgba=(0.9, 0.4, 0.2, 1),
+                                     position=park_position(i, 0.5, PARK_SPACING),
                                      inertia_shift=(0.0, 0.0, d.peg_length_m / 2))
             world.set_collision(socket, self.table, False)
-            world.set_mass(peg, 0.0)
-            self.pairs[g] = (peg, socket)
-        self.order = tuple(geometries)
-        self.clean = world.save()
+            self.pairs[g] = (self.pool.add(peg), socket)
+        self.pool.seal()
         self.geometry: str | None = None
         self.peg = self.socket = -1
-
-    @staticmethod
-    def _park(i: int, z: float) -> tuple[float, float, float]:
-        return (20.0 + 2.0 * i, 20.0, z)
 
     def place(self, ctx: InsertContext, ee_start: np.ndarray) -> None:
         """Reset to the clean snapshot, then set up ``ctx`` and close the grip."""
         w = self.world
-        w.restore(self.clean)
-        for g in self.order:  # dynamics are not part of a snapshot: set them every time
-            w.set_mass(self.pairs[g][0], 0.0)
+        self.pool.reset()
         self.geometry = ctx.geometry
         self.peg, self.socket = self.pairs[ctx.geometry]
         d = self.dims = INDUSTREAL[ctx.geometry]

@@ -8,8 +8,19 @@
 from contactbench.envs.tasks.pivot.context import DISTRIBUTIONS, PivotContext, PivotDistributions
 from contactbench.envs.tasks.pivot.env import PivotEnv
 from contactbench.envs.tasks.pivot.nominal import hold_nominal, nominal_from_plan
-from contactbench.envs.tasks.pivot.scene import cached_plan
+from contactbench.envs.tasks.pivot.scene import TIME_SCALE, cached_plan, pusher_frame
 from contactbench.envs.tasks.pivot.spec import OBJECTS, SPEC
 
-__all__ = ["DISTRIBUTIONS", "OBJECTS", "SPEC", "PivotContext", "PivotDistributions", "PivotEnv",
-           "cached_plan", "hold_nominal", "nominal_from_plan"]
+__all__ = [
+           "DISTRIBUTIONS",
+           "OBJECTS",
+           "SPEC",
+           "TIME_SCALE",
+           "PivotContext",
+           "PivotDistributions",
+           "PivotEnv",
+           "cached_plan",
+           "hold_nominal",
+           "nominal_from_plan",
+           "pusher_frame",
+]

@@ -10,8 +10,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from contactbench.envs import features as F
-from contactbench.envs.sim.backend import Shape, SimBackend
+from contactbench.envs.sim.backend import Body, Shape, SimBackend
 from contactbench.envs.sim.panda import PAD_SIZE, PAD_TIP, Panda
+from contactbench.envs.sim.scene import ParkedVariants, add_table, park_position
 from contactbench.envs.tasks.pivot.context import TABLE_FRICTION, PivotContext
 from contactbench.geometry.pointcloud import farthest_point_sampling, surface_points
 from contactbench.planners.pivot import (
@@ -133,14 +134,12 @@ def start_geometry(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 class PivotScene:
-    """Table, block, robot and every selected object in a :class:`World`."""
+    """Table, block, robot and every selected object, parked (see :class:`ParkedVariants`)."""
 
     def __init__(self, world: SimBackend, robot: Panda, objects: Sequence[str]) -> None:
         self.world, self.robot = world, robot
-        self.table = world.add_compound([Shape("box", (1.4, 1.2, 0.05), (0.2, 0.0, -0.025))],
-                                        rgba=(0.8, 0.75, 0.65, 1))
-        world.set_collision(robot.link("link1"), self.table, False)
-        world.set_friction(self.table, TABLE_FRICTION)
+        self.table = add_table(world, robot.link("link1"), TABLE_FRICTION)
+        self.pool = ParkedVariants(world)
         dx, dy = BLOCK_SIZE
         self.block = world.add_compound(
             [Shape("box", (dx, dy, BLOCK_HEIGHT), (-dx / 2, 0.0, BLOCK_HEIGHT / 2))],
@@ -148,23 +147,19 @@ class PivotScene:
         world.set_collision(self.block, self.table, False)
         for finger in ("left_finger", "right_finger"):
             world.set_friction(robot.link(finger), FINGER_FRICTION)
-        self.bodies: dict[str, int] = {}
+        self.bodies: dict[str, Body] = {}
         for i, name in enumerate(objects):
             v, f, com, _ = object_model(name)
             body = world.add_convex(v, f, mass=STANDARD_MASS[name], rgba=(0.9, 0.7, 0.2, 1),
                                     inertia_shift=com)
-            world.set_pose(body, (20.0 + i, 20.0, 0.5), (0, 0, 0, 1))
-            world.set_mass(body, 0.0)
-            self.bodies[name] = body
-        self.order = tuple(objects)
-        self.clean = world.save()
+            world.set_pose(body, park_position(i, 0.5, 1.0), (0, 0, 0, 1))
+            self.bodies[name] = self.pool.add(body)
+        self.pool.seal()
         self.body = -1
 
     def place(self, ctx: PivotContext, ee_start: np.ndarray) -> None:
         w = self.world
-        w.restore(self.clean)
-        for name in self.order:
-            w.set_mass(self.bodies[name], 0.0)
+        self.pool.reset()
         w.set_pose(self.block, ctx.block_pose[:3], ctx.block_pose[3:])
         w.set_friction(self.block, ctx.block_friction)
         self.body = self.bodies[ctx.object]

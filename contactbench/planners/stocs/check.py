@@ -1,6 +1,7 @@
 """Independent check of a STOCS trajectory on the full geometry.
 
-Nothing here reuses the NLP: contact normals, distances and penetrations come
+Nothing here reuses the NLP (this module imports only the problem types and
+the geometry): contact normals, distances and penetrations come
 from the SDF grid and the *whole* point cloud (not only the index points),
 and the wrenches are summed again in numpy. A planner result is a SUCCESS
 only if this check passes; the figures reported for a run come from here.
@@ -19,7 +20,7 @@ from contactbench.geometry.transforms import (
     quat_to_matrix,
     rotvec_to_quat,
 )
-from contactbench.planners.stocs import (
+from contactbench.planners.stocs.problem import (
     GRAVITY,
     CheckTolerances,
     StocsProblem,

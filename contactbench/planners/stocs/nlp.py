@@ -1,63 +1,19 @@
-"""STOCS: simultaneous trajectory optimisation and contact selection (thesis ch. 4).
+"""The inner problem of STOCS: the MPCC P(Y^k) of eqs. 4.8a-d, built in CasADi, solved by IPOPT.
 
-Alg. 4.1 on the exchange core of :mod:`contactbench.planners.sip`. Each outer
-iteration instantiates the MPCC of eqs. 4.8a-d on the current index set and
-solves it with IPOPT through CasADi:
-
-- per knot t: object pose q_t (3-D: position + unit quaternion; 2-D: x, z,
-  theta in the vertical x-z plane), linear velocity v_t and world-frame
-  angular velocity omega_t. STOCS-3D writes omega as a unit axis times a
-  magnitude; that axis is undetermined whenever the object does not turn
-  (every push), which left IPOPT with singular steps, so omega is a plain
-  3-vector here;
-- manipulator patch c_mnp: per point a normal force along its inward normal
-  and ``friction_edges`` edge forces of a polyhedral cone with mu_mnp: the
-  push-only, sticking contact of eq. 4.5;
-- per index point of knot t: a normal force and edge forces (polyhedral cone,
-  eq. 4.4), the relaxed distance complementarity f_n * phi <= tau with
-  phi >= 0 (eq. 4.3), and the sliding complementarity of eq. 4.7e
-  (gamma + v_tan . t_j >= 0, (gamma + v_tan . t_j) f_j <= tau,
-  psi = mu f_n - sum f_j >= 0, psi * gamma <= tau);
-- force and torque balance (eq. 4.6): quasi-static (net wrench 0) or
-  quasi-dynamic (net wrench = M v_t / dt, world-frame inertia);
-- backward-Euler integration (eq. 4.7d): p_t = p_{t-1} + v_t dt and
-  q_t = exp(omega_t dt) (x) q_{t-1}, with the exponential's sin(s)/s and
-  cos(s) as Taylor series in s^2 (exact to 1e-12 for |omega| dt / 2 <= 0.3),
-  so it stays smooth at omega = 0 and keeps |q_t| = 1; only q_0 carries a
-  unit-norm constraint (more would be redundant and make the Jacobian
-  rank-deficient).
-
-Inside P(Y^k) the environment SDF at each index point is its first-order
-model at the current iterate (value and normal from the grid): exact on
-planar faces, re-linearised every outer iteration, and far cheaper for
-IPOPT than differentiating the grid interpolant (measured: 0.4 s against
-0.1 s per IPOPT iteration on the cube push). The merit function and the
-checker use the true SDF.
-
-The objective is a small force / velocity regularisation (eq. 4.7a's f is
-zero in STOCS-3D), optionally with a proximal term rho ||x - x_k||^2 that
-keeps each inner solution near the iterate it was linearised at
-(``StocsConfig.proximal_weight``, off by default).
-
-The relaxation tau follows tau_k = max(tau_0 rho^k, tau_min) (thesis ch. 3:
-relax, then drive down; STOCS-3D keeps tau_min = 1e-4 fixed); the exchange
-does not stop before tau_k has reached tau_min. The result is
-re-checked on the full geometry by :mod:`contactbench.planners.stocs_check`;
-only a passing check is a SUCCESS.
+:class:`StocsNLP` implements :class:`contactbench.planners.sip.ExchangeProblem`;
+the variables, constraints and the first-order SDF model are described in
+:mod:`contactbench.planners.stocs`.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from contactbench.geometry.pointcloud import PointCloud
 from contactbench.geometry.queries import closest_points
-from contactbench.geometry.sdf import SDFGrid
 from contactbench.geometry.transforms import (
     pose_disturbances,
     quat_multiply,
@@ -67,235 +23,12 @@ from contactbench.geometry.transforms import (
     xz_to_se3,
 )
 from contactbench.planners import sip
-from contactbench.planners.result import PlanResult, PlanStatus
-
-GRAVITY = 9.81
-
-
-@dataclass(frozen=True)
-class ManipulatorContact:
-    """The robot's sticking contact patch c_mnp (1 point, or 3-5 for a patch).
-
-    Attributes
-    ----------
-    points : (K, 3) float64, object frame
-    normals : (K, 3) float64, unit, pointing into the object (the push direction)
-    """
-
-    points: np.ndarray
-    normals: np.ndarray
-
-    def __post_init__(self) -> None:
-        p = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
-        n = np.asarray(self.normals, dtype=np.float64).reshape(-1, 3)
-        if p.shape != n.shape or len(p) == 0:
-            raise ValueError("manipulator contact needs K >= 1 points and as many normals, "
-                             f"each (K, 3); got {np.shape(self.points)} and "
-                             f"{np.shape(self.normals)}")
-        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(n))):
-            raise ValueError("manipulator contact points and normals must be finite")
-        norm = np.linalg.norm(n, axis=1, keepdims=True)
-        if np.any(norm < 1e-9):
-            raise ValueError("manipulator contact normals must be non-zero")
-        object.__setattr__(self, "points", p)
-        object.__setattr__(self, "normals", n / norm)
-
-
-@dataclass(frozen=True)
-class StocsProblem:
-    """Inputs of section 4.3.1.
-
-    Attributes
-    ----------
-    cloud
-        Object surface points and outward normals, object frame.
-    env_sdf
-        Environment SDF, world frame.
-    mass, com, inertia
-        kg; (3,) centre of mass in the object frame; (3, 3) inertia about the
-        centre of mass, object axes.
-    mu_env, mu_mnp
-        Friction with the environment and with the manipulator.
-    contact
-        Manipulator patch c_mnp.
-    start, goal
-        Object poses: (7,) [x, y, z, qx, qy, qz, qw] in 3-D; (3,) [x, z, theta]
-        when ``planar``.
-    knots, dt
-        Number of knots (T + 1) and the step, s.
-    dynamics
-        ``"quasi_static"`` or ``"quasi_dynamic"``.
-    planar
-        2-D problem in the vertical x-z plane (cloud points with y = 0).
-    friction_edges
-        Edges d of the polyhedral cones (2 in 2-D).
-    start_tol, goal_tol
-        Box tolerance on every pose coordinate at the first / last knot
-        (STOCS-3D: 1e-3).
-    force_max
-        Upper bound on every force component, N (STOCS-3D: 10).
-    """
-
-    cloud: PointCloud
-    env_sdf: SDFGrid
-    mass: float
-    com: np.ndarray
-    inertia: np.ndarray
-    mu_env: float
-    mu_mnp: float
-    contact: ManipulatorContact
-    start: np.ndarray
-    goal: np.ndarray
-    knots: int = 11
-    dt: float = 0.1
-    dynamics: str = "quasi_dynamic"
-    planar: bool = False
-    friction_edges: int = 6
-    start_tol: float = 1e-3
-    goal_tol: float = 1e-3
-    force_max: float = 10.0
-    velocity_max: float = 1.0
-
-    def __post_init__(self) -> None:
-        dim = 3 if self.planar else 7
-        for name in ("start", "goal"):
-            v = np.asarray(getattr(self, name), dtype=np.float64).reshape(-1)
-            if v.shape != (dim,) or not np.all(np.isfinite(v)):
-                layout = "[x, z, theta]" if self.planar else "[x, y, z, qx, qy, qz, qw]"
-                raise ValueError(f"{name} must be {dim} finite numbers {layout}; got "
-                                 f"{getattr(self, name)!r}")
-            if not self.planar:
-                v = np.concatenate([v[:3], v[3:] / np.linalg.norm(v[3:])])
-            object.__setattr__(self, name, v)
-        com = np.asarray(self.com, dtype=np.float64).reshape(-1)
-        inertia = np.asarray(self.inertia, dtype=np.float64)
-        if com.shape != (3,) or inertia.shape != (3, 3):
-            raise ValueError(f"com must be (3,) and inertia (3, 3); got {com.shape} and "
-                             f"{inertia.shape}")
-        object.__setattr__(self, "com", com)
-        object.__setattr__(self, "inertia", inertia)
-        if not (self.mass > 0 and self.mu_env >= 0 and self.mu_mnp >= 0):
-            raise ValueError("mass must be > 0 and friction coefficients >= 0")
-        if self.knots < 2 or not self.dt > 0:
-            raise ValueError(f"need knots >= 2 and dt > 0; got {self.knots}, {self.dt}")
-        if self.dynamics not in ("quasi_static", "quasi_dynamic"):
-            raise ValueError("dynamics must be 'quasi_static' or 'quasi_dynamic'; got "
-                             f"{self.dynamics!r}")
-        if self.friction_edges < 2:
-            raise ValueError(f"friction_edges must be >= 2; got {self.friction_edges}")
-        if self.planar and self.friction_edges != 2:
-            raise ValueError("planar problems use friction_edges=2 (the two tangent "
-                             "directions of the plane)")
-
-    def se3(self, poses: np.ndarray) -> np.ndarray:
-        """(..., 7) SE(3) poses of problem poses ((..., 3) when planar)."""
-        return xz_to_se3(poses) if self.planar else np.asarray(poses, dtype=np.float64)
-
-
-@dataclass(frozen=True)
-class ComplementaritySchedule:
-    """tau_k = max(tau_0 * rho^k, tau_min) for both complementarities.
-
-    Defaults: start loose (IPCC's 0.01 and 0.2 of thesis ch. 3 code) and end at
-    STOCS-3D's fixed 1e-4 from the fourth iteration on.
-    """
-
-    tau_0: float = 1e-2
-    rho: float = 0.2
-    tau_min: float = 1e-4
-
-    def at(self, k: int) -> float:
-        return max(self.tau_0 * self.rho**k, self.tau_min)
-
-
-@dataclass(frozen=True)
-class CheckTolerances:
-    """Thresholds of the independent checker (thesis ch. 3 experiment criteria, L645).
-
-    penetration_m: deepest penetration of any cloud point (1 mm);
-    balance: per-knot net wrench residual (0.01 N and N m);
-    cone: friction-cone excess |f_t| - mu f_n (N);
-    complementarity: mean of f_n * max(phi, 0) over each knot's index points
-    (N m), true SDF: condition 2 of section 4.3.2 (|z|^T |g| <= eps_gap n_cc)
-    per knot with the thesis' eps_gap = 1e-4 (ch. 5's values; STOCS-3D's
-    relaxation bound). Chapter 3's 1e-2 N m was IPCC's bound on a whole
-    grasp; as a per-knot sum it let a point 1 mm off the surface carry 10 N;
-    integration: backward-Euler residual between knots (m, rad).
-    Start and goal are checked against the problem's own tolerances.
-    """
-
-    penetration_m: float = 1e-3
-    balance: float = 1e-2
-    cone: float = 1e-3
-    complementarity: float = 1e-4
-    integration: float = 1e-6
-
-
-@dataclass(frozen=True)
-class StocsConfig:
-    """Planner settings (thesis defaults: TAMVO + SD + TS with n_t = 1, N_s = [1e-2])."""
-
-    oracle: sip.OracleConfig = field(default_factory=sip.OracleConfig)
-    exchange: sip.ExchangeConfig = field(default_factory=sip.ExchangeConfig)
-    complementarity: ComplementaritySchedule = field(default_factory=ComplementaritySchedule)
-    check: CheckTolerances = field(default_factory=CheckTolerances)
-    ipopt_tol: float = 1e-6
-    # IPOPT's barrier update, "adaptive" or "monotone" (Fiacco-McCormick).
-    # Adaptive is the default: with monotone on every task, 4 of the 14
-    # tasks adaptive solved failed (2026-12-15, BENCHMARKS.md); a task file
-    # may choose monotone where it measured better.
-    mu_strategy: str = "adaptive"
-    ipopt_extra: dict = field(default_factory=dict)
-    # f(q, v, u, z) of eq. 4.7a. STOCS-3D solves a pure feasibility problem
-    # (f = 0); with IPOPT that leaves the forces of redundant contacts (and
-    # the speed profile) free, each inner solve lands elsewhere, and the step
-    # condition of section 4.3.2 never held (cube push: ||step|| 12-32 after
-    # 20 iterations, measured). Small quadratic weights make P(Y^k) well posed.
-    force_weight: float = 1e-2
-    velocity_weight: float = 1e-2
-    # rho of a proximal term rho * ||x - x_k||^2 over the knot variables (poses
-    # and velocities), which keeps the solution of P(Y^k) near the iterate
-    # whose index set it was built from, as SNOPT's warm-started active set
-    # does in STOCS-3D. Not in Alg. 4.1, so 0 by default: on every task, 10
-    # solved 8 of 16, 6 fewer (2026-12-15); a task file may set it where measured.
-    proximal_weight: float = 0.0
-    verbose: bool = False
-
-    def __post_init__(self) -> None:
-        if not (self.proximal_weight >= 0):
-            raise ValueError(f"proximal_weight must be >= 0; got {self.proximal_weight!r}")
-        if self.mu_strategy not in MU_STRATEGIES:
-            raise ValueError(f"mu_strategy must be one of {', '.join(MU_STRATEGIES)}; got "
-                             f"{self.mu_strategy!r}")
-
-
-MU_STRATEGIES = ("adaptive", "monotone")
-
-
-@dataclass(frozen=True)
-class StocsTrajectory:
-    """Outputs of section 4.3.1, per knot t.
-
-    Attributes
-    ----------
-    times : (N,) s
-    poses : (N, 7) object poses q_t (SE(3), also for planar problems)
-    linear_velocity, angular_velocity : (N, 3) world frame
-    manipulator_points : (N, K, 3) world positions of the manipulator contact
-    manipulator_forces : (N, K, 3) world forces u_t the manipulator applies
-    contact_points : list of N (M_t, 3) object-frame index points y_t
-    contact_forces : list of N (M_t, 3) world forces z_t on the object
-    """
-
-    times: np.ndarray
-    poses: np.ndarray
-    linear_velocity: np.ndarray
-    angular_velocity: np.ndarray
-    manipulator_points: np.ndarray
-    manipulator_forces: np.ndarray
-    contact_points: list[np.ndarray]
-    contact_forces: list[np.ndarray]
-
+from contactbench.planners.stocs.problem import (
+    GRAVITY,
+    StocsConfig,
+    StocsProblem,
+    StocsTrajectory,
+)
 
 # -- symbolic helpers -------------------------------------------------------------------
 
@@ -521,7 +254,7 @@ class StocsNLP:
                 pw = rot @ ca.DM(y) + pos
                 # First-order SDF model at the current iterate: exact for planar
                 # faces and re-linearised every outer iteration; the merit and
-                # the checker use the true SDF (see module docstring).
+                # the checker use the true SDF (see the package docstring).
                 n0 = grad_now[i] / max(np.linalg.norm(grad_now[i]), 1e-12)
                 if not np.any(n0):
                     n0 = np.array([0.0, 0.0, 1.0])
@@ -731,65 +464,3 @@ class StocsNLP:
                                angular_velocity=ang, manipulator_points=m_pts,
                                manipulator_forces=m_force, contact_points=c_pts,
                                contact_forces=c_force)
-
-
-def plan(problem: StocsProblem, cfg: StocsConfig | None = None,
-         progress: Callable[[sip.IterationRecord], None] | None = None,
-         ) -> PlanResult[StocsTrajectory]:
-    """Run STOCS (Alg. 4.1) and check the result on the full geometry.
-
-    Returns
-    -------
-    PlanResult
-        ``status`` is SUCCESS only if the exchange converged *and* the
-        independent checker passed; ``stats`` holds ``outer_iters``,
-        ``index_points`` (mean per step over iterations, as Table 4.2),
-        ``time_s``, ``penetration_m``, ``balance_residual`` and the checker's
-        other figures.
-    """
-    from contactbench.planners.stocs_check import check_trajectory
-
-    cfg = cfg or StocsConfig()
-    t0 = time.perf_counter()
-    try:
-        nlp = StocsNLP(problem, cfg)
-    except ValueError as exc:
-        return PlanResult(PlanStatus.INFEASIBLE, None, {"time_s": 0.0}, [str(exc)])
-
-    def oracle(poses: np.ndarray, index: sip.IndexSet) -> sip.IndexSet:
-        return sip.run_oracle(poses, index, nlp.closest, cfg.oracle, nlp.disturb)
-
-    out = sip.exchange(nlp, oracle, cfg.exchange, progress)
-    elapsed = time.perf_counter() - t0
-    stats = {"outer_iters": len(out.history),
-             "index_points": sip.mean_index_points(out.history),
-             "time_s": elapsed, "n_points": len(problem.cloud),
-             "inner_iterations": int(sum(h.inner_iterations for h in out.history)),
-             # Where the time went: oracle queries, NLP set-up, IPOPT (derive:
-             # the part of it spent creating the solver's derivatives), and the
-             # line search / convergence test with their full-geometry queries.
-             **{f"time_{part}_s": float(sum(getattr(h, f"{part}_s") for h in out.history))
-                for part in ("oracle", "setup", "solve", "line_search", "derive")}}
-    if out.w is None:
-        return PlanResult(out.status, None, stats, [out.message])
-    traj = nlp.trajectory(out.w)
-    report = check_trajectory(problem, traj, cfg.check)
-    stats.update(report.figures())
-    diagnostics = [out.message, *report.failures]
-    status = out.status
-    if status is PlanStatus.SUCCESS and not report.passed:
-        status = PlanStatus.NOT_CONVERGED
-    return PlanResult(status, traj, stats, diagnostics)
-
-
-__all__ = [
-    "MU_STRATEGIES",
-    "CheckTolerances",
-    "ComplementaritySchedule",
-    "ManipulatorContact",
-    "StocsConfig",
-    "StocsNLP",
-    "StocsProblem",
-    "StocsTrajectory",
-    "plan",
-]

@@ -1,4 +1,7 @@
-"""Env benchmarks: throughput (``bench envs``) and open-loop nominal success (``bench nominal``)."""
+"""Env benchmarks: throughput (``bench envs``) and open-loop nominal success (``bench nominal``).
+
+Above the envs in the layers: the nominal benchmark runs policies through the evaluation.
+"""
 
 from __future__ import annotations
 

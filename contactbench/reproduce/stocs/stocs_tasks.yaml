@@ -1,4 +1,5 @@
-# STOCS tasks of thesis Tables 4.1 (2-D) and 4.2 (3-D), read by contactbench.reproduce.stocs.
+# STOCS tasks of thesis Tables 4.1 (2-D) and 4.2 (3-D); schema and loader:
+# contactbench.reproduce.stocs.tasks (unknown, missing or mistyped fields are errors).
 #
 # Units: m, kg, s, rad. Poses: 3-D [x, y, z, qx, qy, qz, qw]; planar [x, z, theta] in the x-z
 # plane (theta counter-clockwise, i.e. about -y). Manipulator contact: points and inward normals
@@ -6,14 +7,14 @@
 # the mesh at uniform density and scaled to the mass (and com from the mesh when com is left
 # out). oracle: d_min = duplicate radius (STOCS-3D add_threshold), d_max = activity threshold
 # (STOCS-3D active_threshold). settle: "always" / "fallback" (only when a stand-in is used) /
-# "never": move start and goal along z until the object touches the support below; "rest"
-# (planar): also turn theta to the nearest resting pose. mu_strategy: IPOPT's barrier update,
+# "never": move start and goal along z until the object touches the support below; "rest":
+# also tilt it to the nearest resting pose. mu_strategy: IPOPT's barrier update,
 # adaptive (default) or monotone. proximal_weight: weight of a proximal term that keeps each
 # inner solve near the current iterate (default 0, as the thesis).
 # Mesh entries: an asset name, or {asset, scale, pose: {translation, rotation}, resolution_m};
 # "stocs3d:<name>" meshes are read from --assets-dir / $CONTACTBENCH_ASSETS_DIR, else the
 # fallback (a procedural stand-in in the same frame) is used.
-# Sources: [facts] /work/shared/assets/stocs3d/tasks_facts.json (STOCS-3D configurations);
+# Sources: [facts] tasks_facts.json of the STOCS-3D assets folder (its task configurations);
 # [cfg] other STOCS-3D cfg/*.py files; [thesis] chapter 4 (T = 10, dt 0.1, mu 1 / 0.5 in 2-D).
 # Point clouds: the resolution is chosen so that the cloud holds about the thesis' "# Point";
 # STOCS-3D itself sampled at 5 mm (2 mm for the cube), which gives other counts.
@@ -37,9 +38,8 @@ tasks:
       bounds: [[-0.3, -0.01, -0.04], [0.3, 0.01, 0.25]]
     start: [-0.08, 0.0, 0.0]
     goal: [0.08, 0.0, 0.0]
-    # "rest", not "always": dropped flat at x = -0.08 the square touches the terrain with its
-    # left corner only, 3 cm beside the COM, and the push-only contact on its left face cannot
-    # hold that (measured: P_0 locally infeasible, torque residual 0.024 N m at t = 0).
+    # "rest": dropped flat, the square stands on one corner 3 cm beside its COM, which the
+    # push on its left face cannot hold at rest (P_0 infeasible).
     settle: rest
     manipulator_contact:
       points: [[-0.03, 0.0, 0.04], [-0.03, 0.0, 0.025]]
@@ -86,10 +86,7 @@ tasks:
     dt: 0.1
     dynamics: quasi_dynamic
     oracle: {d_min: 0.001, d_max: 0.01}
-    # IPOPT's monotone barrier update (the default is adaptive): with adaptive every P_k from
-    # the third iteration on hit its iteration cap and the last was locally infeasible
-    # (INFEASIBLE after 20 iterations, 35.5 s); with monotone SUCCESS in 14 iterations, 19.2 s
-    # (2026-12-15, same machine and load). Monotone on every task broke 4 others (BENCHMARKS.md).
+    # Monotone: with adaptive the inner solves stall and end infeasible here (BENCHMARKS.md).
     mu_strategy: monotone
     thesis: {points: 214, outer_iters: 4, index_points: 12.93, time_s: 40.11}
     source: "[thesis] Table 4.1 row 2, Fig. 4.3(b); shapes, poses and contact are ours"
@@ -200,7 +197,7 @@ tasks:
       Without the assets folder: the procedural 5 cm cube moved into the STOCS-3D cube's
       corner frame and a 1 x 1 x 0.05 m slab for the plane; the geometry is the same.
     notes: >-
-      tasks_facts.json gives the inertia about the cube's corner (2/3 m a^2 diagonal, -1/4 m
+      The facts give the inertia about the cube's corner (2/3 m a^2 diagonal, -1/4 m
       a^2 off-diagonal); this uses the physically correct inertia about the COM, m a^2 / 6 =
       4.17e-5 kg m^2 on the diagonal. Point cloud at 4.3 mm (STOCS-3D: 2 mm, 4.3k points) to
       match the thesis' 764.
@@ -235,9 +232,8 @@ tasks:
     knots: 11
     dt: 0.1
     dynamics: quasi_dynamic
-    # STOCS-3D cfg/plane_shoe.py: initial_pose_relaxation = goal_pose_relaxation = 1e-2 (the
-    # thesis gives none; 1e-3 was the default here). Measured with 1e-3: NOT_CONVERGED after 20
-    # iterations, 1.48 mm penetration; with 1e-2: converged in 8 iterations, checker passed.
+    # STOCS-3D cfg/plane_shoe.py's pose relaxation (the thesis gives none); at 1e-3 it does
+    # not converge.
     start_tol: 0.01
     goal_tol: 0.01
     oracle: {d_min: 0.005, d_max: 0.01}
@@ -263,9 +259,8 @@ tasks:
       bounds: [[0.2, 0.1, -0.04], [0.8, 0.9, 0.35]]
     start: [0.5, 0.4, 0.0, 0.0, 0.0, 0.0, 1.0]
     goal: [0.5, 0.5, 0.09544157, -0.82665503, 0.01, 0.01, 0.56253129]
-    # "rest", not "always": dropped in the cfg's goal orientation our stand-in lies on its
-    # back on a patch 5 cm beside its COM (y 0.63 against 0.58), which no push on the head
-    # holds at rest (measured: P_k locally infeasible, balance 0.1-1.3 after 9 iterations).
+    # "rest": dropped in the cfg's goal orientation the stand-in lies on a patch 5 cm beside
+    # its COM, which no push on the head holds at rest.
     settle: rest
     manipulator_contact:
       points: [[0.008, 0.0, 0.1894], [-0.004, 0.007, 0.1893], [-0.004, -0.007, 0.1893]]
@@ -363,7 +358,7 @@ tasks:
     dynamics: quasi_dynamic
     oracle: {d_min: 0.001, d_max: 0.05}
     thesis: {points: 2362, outer_iters: 5, index_points: 3.78, time_s: 61.54}
-    source: "[cfg] plane_sphere.py (not in tasks_facts.json)"
+    source: "[cfg] plane_sphere.py (not in the facts)"
     stand_in: >-
       Without the assets folder: a procedural icosphere of radius 5 cm (5120 faces) instead
       of the STOCS-3D sphere.off (960 faces), centred the same way.
@@ -446,7 +441,7 @@ tasks:
     thesis: {points: 5533, outer_iters: 13, index_points: 5.67, time_s: 361.72}
     source: >-
       [facts] plane_drug (STOCS-3D label: rotating); the thesis' table puts this row under
-      Curve, its text (L1031) and STOCS-3D on the plane, which is used here
+      Curve, its text and STOCS-3D on the plane, which is used here
     stand_in: >-
       Without the assets folder: a procedural pill bottle (radius 30.8 mm, 113 mm high, neck
       and cap) lofted from circles where the scan has a label edge and cap ribs.
@@ -520,17 +515,12 @@ tasks:
     dt: 0.1
     dynamics: quasi_dynamic
     oracle: {d_min: 0.001, d_max: 0.1}
-    # STOCS-3D's cfg/fractal_sphere.py relaxes start and goal by 0.1 (the facts file gives
-    # none). It is needed: held by one point finger and one terrain point, the sphere is at
-    # rest only if the line of gravity meets the line through both contacts; at the facts'
-    # start that misses by 3e-3 N m (benchmarks/stocs_rest_lp.py), a qy change of about
-    # 0.03. The plan moves the start by at most 9 mm and 0.026 in qy.
+    # STOCS-3D cfg/fractal_sphere.py's 0.1: the facts' start cannot be held at rest by the
+    # finger and one terrain point (3e-3 N m short, benchmarks/stocs_rest_lp.py).
     start_tol: 0.1
     goal_tol: 0.1
-    # Proximal term (StocsConfig.proximal_weight): without it IPOPT turned the sphere so that
-    # its index points faced away from the terrain (free for a sphere) and sank the rest,
-    # 13 cm deep at iteration 7, TIMEOUT at 200 s; with 10, SUCCESS in 4 iterations, 5.2 s,
-    # 7.23 index points per step (2026-12-15).
+    # Proximal term: without it IPOPT turns the sphere's index points away from the terrain
+    # and sinks the rest of it (BENCHMARKS.md).
     proximal_weight: 10.0
     thesis: {points: 2362, outer_iters: 4, index_points: 7.16, time_s: 89.73}
     source: "[facts] fractal_sphere (STOCS-3D label: pivoting)"
@@ -539,7 +529,7 @@ tasks:
       heightfield (+/- 5 cm over 1 m, seed 3) for STOCS-3D's fractal.stl x 0.05; start and
       goal heights re-settled onto it.
     notes: >-
-      tasks_facts.json reuses the cube's corner inertia for the sphere; this uses the solid
+      The facts reuse the cube's corner inertia for the sphere; this uses the solid
       sphere's 2/5 m r^2 = 1e-4 kg m^2. The facts' COM (1e-19 m) is written as 0.
 
   - name: sofa_pillow
@@ -608,9 +598,8 @@ tasks:
     start_tol: 0.01
     goal_tol: 0.01
     oracle: {d_min: 0.001, d_max: 0.03}
-    # Proximal term (StocsConfig.proximal_weight), for time: without it 14 outer iterations and
-    # 37.7-51.3 s across runs (0.83x the thesis in the 2026-12-15 table); with 10, SUCCESS in
-    # 9 iterations, 18.1 s under load (2026-12-15). On every task only 8 of 16 solved.
+    # Proximal term, for time: fewer outer iterations here; on every task it solves fewer
+    # (BENCHMARKS.md).
     proximal_weight: 10.0
     thesis: {points: 71961, outer_iters: 3, index_points: 13.11, time_s: 42.86}
     source: >-

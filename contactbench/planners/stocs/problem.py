@@ -1,0 +1,237 @@
+"""STOCS problem types: the inputs, the settings and the trajectory (thesis section 4.3.1).
+
+Plain data with their own validation; the NLP, the planner loop and the
+checker all build on these and nothing here imports them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, get_args
+
+import numpy as np
+
+from contactbench.geometry.pointcloud import PointCloud
+from contactbench.geometry.sdf import SDFGrid
+from contactbench.geometry.transforms import xz_to_se3
+from contactbench.planners import sip
+
+GRAVITY = 9.81
+
+MuStrategy = Literal["adaptive", "monotone"]
+"""IPOPT's barrier update: adaptive, or monotone (Fiacco-McCormick)."""
+MU_STRATEGIES: tuple[str, ...] = get_args(MuStrategy)
+
+
+@dataclass(frozen=True)
+class ManipulatorContact:
+    """The robot's sticking contact patch c_mnp (1 point, or 3-5 for a patch).
+
+    Attributes
+    ----------
+    points : (K, 3) float64, object frame
+    normals : (K, 3) float64, unit, pointing into the object (the push direction)
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+
+    def __post_init__(self) -> None:
+        p = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
+        n = np.asarray(self.normals, dtype=np.float64).reshape(-1, 3)
+        if p.shape != n.shape or len(p) == 0:
+            raise ValueError("manipulator contact needs K >= 1 points and as many normals, "
+                             f"each (K, 3); got {np.shape(self.points)} and "
+                             f"{np.shape(self.normals)}")
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(n))):
+            raise ValueError("manipulator contact points and normals must be finite")
+        norm = np.linalg.norm(n, axis=1, keepdims=True)
+        if np.any(norm < 1e-9):
+            raise ValueError("manipulator contact normals must be non-zero")
+        object.__setattr__(self, "points", p)
+        object.__setattr__(self, "normals", n / norm)
+
+
+@dataclass(frozen=True)
+class StocsProblem:
+    """Inputs of section 4.3.1.
+
+    Attributes
+    ----------
+    cloud
+        Object surface points and outward normals, object frame.
+    env_sdf
+        Environment SDF, world frame.
+    mass, com, inertia
+        kg; (3,) centre of mass in the object frame; (3, 3) inertia about the
+        centre of mass, object axes.
+    mu_env, mu_mnp
+        Friction with the environment and with the manipulator.
+    contact
+        Manipulator patch c_mnp.
+    start, goal
+        Object poses: (7,) [x, y, z, qx, qy, qz, qw] in 3-D; (3,) [x, z, theta]
+        when ``planar``.
+    knots, dt
+        Number of knots (T + 1) and the step, s.
+    dynamics
+        ``"quasi_static"`` or ``"quasi_dynamic"``.
+    planar
+        2-D problem in the vertical x-z plane (cloud points with y = 0).
+    friction_edges
+        Edges d of the polyhedral cones (2 in 2-D).
+    start_tol, goal_tol
+        Box tolerance on every pose coordinate at the first / last knot
+        (STOCS-3D: 1e-3).
+    force_max
+        Upper bound on every force component, N (STOCS-3D: 10).
+    """
+
+    cloud: PointCloud
+    env_sdf: SDFGrid
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+    mu_env: float
+    mu_mnp: float
+    contact: ManipulatorContact
+    start: np.ndarray
+    goal: np.ndarray
+    knots: int = 11
+    dt: float = 0.1
+    dynamics: str = "quasi_dynamic"
+    planar: bool = False
+    friction_edges: int = 6
+    start_tol: float = 1e-3
+    goal_tol: float = 1e-3
+    force_max: float = 10.0
+    velocity_max: float = 1.0
+
+    def __post_init__(self) -> None:
+        dim = 3 if self.planar else 7
+        for name in ("start", "goal"):
+            v = np.asarray(getattr(self, name), dtype=np.float64).reshape(-1)
+            if v.shape != (dim,) or not np.all(np.isfinite(v)):
+                layout = "[x, z, theta]" if self.planar else "[x, y, z, qx, qy, qz, qw]"
+                raise ValueError(f"{name} must be {dim} finite numbers {layout}; got "
+                                 f"{getattr(self, name)!r}")
+            if not self.planar:
+                v = np.concatenate([v[:3], v[3:] / np.linalg.norm(v[3:])])
+            object.__setattr__(self, name, v)
+        com = np.asarray(self.com, dtype=np.float64).reshape(-1)
+        inertia = np.asarray(self.inertia, dtype=np.float64)
+        if com.shape != (3,) or inertia.shape != (3, 3):
+            raise ValueError(f"com must be (3,) and inertia (3, 3); got {com.shape} and "
+                             f"{inertia.shape}")
+        object.__setattr__(self, "com", com)
+        object.__setattr__(self, "inertia", inertia)
+        if not (self.mass > 0 and self.mu_env >= 0 and self.mu_mnp >= 0):
+            raise ValueError("mass must be > 0 and friction coefficients >= 0")
+        if self.knots < 2 or not self.dt > 0:
+            raise ValueError(f"need knots >= 2 and dt > 0; got {self.knots}, {self.dt}")
+        if self.dynamics not in ("quasi_static", "quasi_dynamic"):
+            raise ValueError("dynamics must be 'quasi_static' or 'quasi_dynamic'; got "
+                             f"{self.dynamics!r}")
+        if self.friction_edges < 2:
+            raise ValueError(f"friction_edges must be >= 2; got {self.friction_edges}")
+        if self.planar and self.friction_edges != 2:
+            raise ValueError("planar problems use friction_edges=2 (the two tangent "
+                             "directions of the plane)")
+
+    def se3(self, poses: np.ndarray) -> np.ndarray:
+        """(..., 7) SE(3) poses of problem poses ((..., 3) when planar)."""
+        return xz_to_se3(poses) if self.planar else np.asarray(poses, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class ComplementaritySchedule:
+    """tau_k = max(tau_0 * rho^k, tau_min) for both complementarities.
+
+    Defaults: start loose (IPCC's 0.01 and 0.2 of thesis ch. 3 code) and end at
+    STOCS-3D's fixed 1e-4 from the fourth iteration on.
+    """
+
+    tau_0: float = 1e-2
+    rho: float = 0.2
+    tau_min: float = 1e-4
+
+    def at(self, k: int) -> float:
+        return max(self.tau_0 * self.rho**k, self.tau_min)
+
+
+@dataclass(frozen=True)
+class CheckTolerances:
+    """Thresholds of the independent checker (thesis ch. 3 experiment criteria).
+
+    penetration_m: deepest penetration of any cloud point (1 mm);
+    balance: per-knot net wrench residual (0.01 N and N m);
+    cone: friction-cone excess |f_t| - mu f_n (N);
+    complementarity: mean of f_n * max(phi, 0) over each knot's index points
+    (N m), true SDF: condition 2 of section 4.3.2 (|z|^T |g| <= eps_gap n_cc)
+    per knot with the thesis' eps_gap = 1e-4 (ch. 5's values; STOCS-3D's
+    relaxation bound). Per pair, not per knot: a per-knot sum at ch. 3's
+    1e-2 N m lets a point 1 mm off the surface carry 10 N;
+    integration: backward-Euler residual between knots (m, rad).
+    Start and goal are checked against the problem's own tolerances.
+    """
+
+    penetration_m: float = 1e-3
+    balance: float = 1e-2
+    cone: float = 1e-3
+    complementarity: float = 1e-4
+    integration: float = 1e-6
+
+
+@dataclass(frozen=True)
+class StocsConfig:
+    """Planner settings (thesis defaults: TAMVO + SD + TS with n_t = 1, N_s = [1e-2])."""
+
+    oracle: sip.OracleConfig = field(default_factory=sip.OracleConfig)
+    exchange: sip.ExchangeConfig = field(default_factory=sip.ExchangeConfig)
+    complementarity: ComplementaritySchedule = field(default_factory=ComplementaritySchedule)
+    check: CheckTolerances = field(default_factory=CheckTolerances)
+    ipopt_tol: float = 1e-6
+    # Adaptive by default: monotone on every task fails more of them (BENCHMARKS.md, STOCS).
+    mu_strategy: MuStrategy = "adaptive"
+    ipopt_extra: dict = field(default_factory=dict)
+    # Weights of f in eq. 4.7a: with f = 0 (STOCS-3D) redundant contact forces and the speed
+    # profile are free, so inner solutions wander and the step condition of 4.3.2 never holds.
+    force_weight: float = 1e-2
+    velocity_weight: float = 1e-2
+    # rho of rho * ||x - x_k||^2 over poses and velocities, the part SNOPT's warm-started
+    # active set plays in STOCS-3D; not in Alg. 4.1, so off unless a task sets it.
+    proximal_weight: float = 0.0
+    verbose: bool = False
+
+    def __post_init__(self) -> None:
+        if not (self.proximal_weight >= 0):
+            raise ValueError(f"proximal_weight must be >= 0; got {self.proximal_weight!r}")
+        if self.mu_strategy not in MU_STRATEGIES:
+            raise ValueError(f"mu_strategy must be one of {', '.join(MU_STRATEGIES)}; got "
+                             f"{self.mu_strategy!r}")
+
+
+@dataclass(frozen=True)
+class StocsTrajectory:
+    """Outputs of section 4.3.1, per knot t.
+
+    Attributes
+    ----------
+    times : (N,) s
+    poses : (N, 7) object poses q_t (SE(3), also for planar problems)
+    linear_velocity, angular_velocity : (N, 3) world frame
+    manipulator_points : (N, K, 3) world positions of the manipulator contact
+    manipulator_forces : (N, K, 3) world forces u_t the manipulator applies
+    contact_points : list of N (M_t, 3) object-frame index points y_t
+    contact_forces : list of N (M_t, 3) world forces z_t on the object
+    """
+
+    times: np.ndarray
+    poses: np.ndarray
+    linear_velocity: np.ndarray
+    angular_velocity: np.ndarray
+    manipulator_points: np.ndarray
+    manipulator_forces: np.ndarray
+    contact_points: list[np.ndarray]
+    contact_forces: list[np.ndarray]
+

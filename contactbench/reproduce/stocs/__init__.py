@@ -1,0 +1,89 @@
+"""Thesis Tables 4.1 and 4.2 (STOCS), re-run beside the thesis' numbers.
+
+The tasks are data (``stocs_tasks.yaml`` in this package): each names its
+object and environment meshes, poses, manipulator patch, physical constants,
+oracle thresholds and the thesis' figures. :func:`load_tasks` reads and
+validates such a file, strictly (:mod:`contactbench.typed`), into frozen
+:class:`StocsTask` values; :meth:`StocsTask.to_problem` builds the geometry
+(point cloud, SDF, mass properties) into a
+:class:`~contactbench.planners.stocs.StocsProblem`; and
+:func:`run_tasks` plans every task and returns one flat, JSON-friendly row
+per task.
+
+Meshes
+------
+A mesh entry names an asset (anything :func:`~contactbench.geometry.get_mesh`
+understands) with an optional per-axis scale and a pose placing it in the
+task's frame (object frame for the object, world for the environment). The
+STOCS-3D scans (``stocs3d:<name>``) are read only when an assets folder is
+given (argument or ``$CONTACTBENCH_ASSETS_DIR``); otherwise the entry's
+``fallback``, a procedural stand-in placed in the same frame, is used, and
+the row says so (``stand_in``).
+
+Planar tasks
+------------
+Table 4.1's scenes are extrusions along y. With ``object.planar_contour``
+the object cloud is the contour of the object's section at y = 0 (points at
+y = 0, in-plane outward normals), which is what planar STOCS expects; the
+environment SDF stays 3-D, sampled in a thin band around y = 0.
+
+Modules, each importing only ones listed above it:
+
+- :mod:`~contactbench.reproduce.stocs.settle`: start and goal poses brought to rest;
+- :mod:`~contactbench.reproduce.stocs.tasks`: the tasks file's schema, its loader, the problems;
+- :mod:`~contactbench.reproduce.stocs.plot`: the figures (not imported here: matplotlib);
+- :mod:`~contactbench.reproduce.stocs.run`: planning the tasks, one row each;
+- :mod:`~contactbench.reproduce.stocs.tables`: Tables 4.1 / 4.2 and the oracle comparison.
+"""
+
+from contactbench.geometry.pointcloud import planar_contour
+from contactbench.reproduce.stocs.run import ORACLES, run_task, run_tasks
+from contactbench.reproduce.stocs.settle import rest_pose, rest_pose_planar, settle_pose
+from contactbench.reproduce.stocs.tables import (
+    oracle_matrix_table,
+    oracle_summary_table,
+    results_table,
+    summarise_oracles,
+)
+from contactbench.reproduce.stocs.tasks import (
+    DEFAULT_TASKS_FILE,
+    SETTLE_MODES,
+    TABLES,
+    ContactPatch,
+    EnvironmentSpec,
+    MeshPose,
+    MeshRef,
+    ObjectSpec,
+    OracleThresholds,
+    StocsTask,
+    ThesisFigures,
+    load_tasks,
+    select_tasks,
+)
+
+__all__ = [
+    "DEFAULT_TASKS_FILE",
+    "ORACLES",
+    "SETTLE_MODES",
+    "TABLES",
+    "ContactPatch",
+    "EnvironmentSpec",
+    "MeshPose",
+    "MeshRef",
+    "ObjectSpec",
+    "OracleThresholds",
+    "StocsTask",
+    "ThesisFigures",
+    "load_tasks",
+    "oracle_matrix_table",
+    "oracle_summary_table",
+    "planar_contour",
+    "rest_pose",
+    "rest_pose_planar",
+    "results_table",
+    "run_task",
+    "run_tasks",
+    "select_tasks",
+    "settle_pose",
+    "summarise_oracles",
+]
