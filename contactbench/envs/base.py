@@ -393,7 +393,8 @@ class NominalTaskEnv(gym.Env):
         a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip costs 5x more on 6 numbers
         ee = self.robot.ee_pose()
         rot = F.pose_matrix(ee)[:3, :3]
-        twist = np.concatenate((rot @ (a[:3] * self._scale[:3]), rot @ (a[3:] * self._scale[3:])))
+        twist = np.concatenate((rot @ (a[:3] * self._scale[:3]),
+                                rot @ (a[3:6] * self._scale[3:])))
         nom = self.nominal
         if self.action_mode == "residual" and self._t < len(nom):
             twist = twist + nom.command_twists[self._t]
