@@ -1,7 +1,7 @@
 """Can a STOCS task's start (or goal) pose be held at rest? An LP over the friction cones.
 
 Reproduces the figure behind ``curve_sphere_roll``'s 0.1 pose relaxation
-(``contactbench/reproduce/stocs_tasks.yaml``, BENCHMARKS.md "STOCS"): the
+(``contactbench/reproduce/stocs/stocs_tasks.yaml``, BENCHMARKS.md "STOCS"): the
 least L1 wrench residual (N, N m) with which gravity can be balanced by the
 manipulator patch (its cone, mu_mnp) and the ``--ground`` cloud points
 nearest the environment (their SDF normals, mu_env), cones with 16 edges.

@@ -134,9 +134,10 @@ def test_the_spec_builds_the_spaces_and_the_info(env_id):
     env = _make(env_id)
     base = env.unwrapped
     assert env.action_space.shape == (spec.action.dim,)
-    keys = list(env.observation_space.spaces)
-    assert keys == [f.key for g in ("standard", "planned_command", "pose", "contact", "wrench",
-                                    "critic") for f in spec.features if f.group == g]
+    want = [f.key for g in ("standard", "planned_command", "pose", "contact", "wrench",
+                            "critic") for f in spec.features if f.group == g]
+    assert list(base.feature_keys) == want
+    assert set(env.observation_space.spaces) == set(want)
     sizes = {"window": base.fcfg.width, "keypoints": base.fcfg.keypoints,
              "contacts": base.fcfg.contact_points}
     for f in spec.features:
