@@ -9,7 +9,7 @@ Zero means the pose can be held at rest by those contacts (knot 0 of a
 quasi-dynamic plan has v = 0, so its balance is static).
 
     python benchmarks/stocs_rest_lp.py --task curve_sphere_roll \
-        --assets-dir ../shared/assets/stocs3d --json benchmarks/results/stocs_rest_lp.json
+        --assets-dir "$CONTACTBENCH_ASSETS_DIR" --json benchmarks/results/stocs_rest_lp.json
 """
 
 from __future__ import annotations

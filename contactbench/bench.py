@@ -133,8 +133,8 @@ def open_loop(env_id: str, seeds: Sequence[int], perturbation: str, split: str =
 
     Returns the row over all seeds, then one per variant (geometry or
     object) the seeds drew, sorted by name. Episodes the interpenetration
-    guard marks invalid are left out of the success rate, as REFERENCE.md's
-    guard says.
+    guard marks invalid are left out of the success rate (their physics is
+    not trusted).
     """
     from contactbench.evaluation import evaluate
     from contactbench.policies import OpenLoopPolicy

@@ -38,9 +38,10 @@ VERSIONED_PACKAGES = ("contactbench", "numpy", "pybullet", "gymnasium", "torch",
 class EpisodeResult:
     """One evaluated episode.
 
-    ``invalid`` marks an episode the interpenetration guard of REFERENCE.md
-    drops (deepest penetration above 1 mm); it is left out of the success
-    rate, as the guard says, but kept in the file. ``variant`` is the
+    ``invalid`` marks an episode the interpenetration guard dropped
+    (``info["invalid_episode"]``: a step deeper than the task's guard); it is
+    left out of the success rate, since its physics is not trusted, but kept
+    in the file. ``variant`` is the
     episode's geometry or object (``info["variant"]``), for per-object rows.
     """
 

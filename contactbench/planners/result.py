@@ -10,7 +10,7 @@ T = TypeVar("T")
 
 
 class PlanStatus(str, enum.Enum):
-    """Outcome of a planner call (DESIGN.md: planner failures are values)."""
+    """Outcome of a planner call: a planner that fails returns a status, it does not raise."""
 
     SUCCESS = "SUCCESS"
     INFEASIBLE = "INFEASIBLE"

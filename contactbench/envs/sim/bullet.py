@@ -35,6 +35,17 @@ def _ids(part: BodyOrLink) -> tuple[int, int]:
     return (part.body, part.index) if isinstance(part, Link) else (part, -1)
 
 
+def _pair(a: BodyOrLink, b: BodyOrLink) -> tuple[int, int, dict[str, int]]:
+    """Bodies and link filters of a pair query (a whole body: every link)."""
+    (body_a, link_a), (body_b, link_b) = _ids(a), _ids(b)
+    kw = {}
+    if link_a >= 0:
+        kw["linkIndexA"] = link_a
+    if link_b >= 0:
+        kw["linkIndexB"] = link_b
+    return body_a, body_b, kw
+
+
 class PybulletWorld:
     """A :class:`~contactbench.envs.sim.backend.SimBackend` on one pybullet DIRECT client.
 
@@ -239,22 +250,12 @@ class PybulletWorld:
 
     def contacts(self, a: BodyOrLink, b: BodyOrLink) -> ContactSummary:
         """The contact points between ``a`` and ``b`` after the last step."""
-        (body_a, link_a), (body_b, link_b) = _ids(a), _ids(b)
-        kw = {}
-        if link_a >= 0:
-            kw["linkIndexA"] = link_a
-        if link_b >= 0:
-            kw["linkIndexB"] = link_b
+        body_a, body_b, kw = _pair(a, b)
         return _summary(pb.getContactPoints(body_a, body_b, physicsClientId=self.client, **kw))
 
     def closest(self, a: BodyOrLink, b: BodyOrLink, distance: float) -> ContactSummary:
         """Pairs of points closer than ``distance`` (m), also without contact."""
-        (body_a, link_a), (body_b, link_b) = _ids(a), _ids(b)
-        kw = {}
-        if link_a >= 0:
-            kw["linkIndexA"] = link_a
-        if link_b >= 0:
-            kw["linkIndexB"] = link_b
+        body_a, body_b, kw = _pair(a, b)
         return _summary(pb.getClosestPoints(body_a, body_b, distance,
                                             physicsClientId=self.client, **kw))
 
