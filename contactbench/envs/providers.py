@@ -81,17 +81,16 @@ def make_provider(nominal: str | Callable[..., NominalTrajectory]) -> NominalPro
     """
     if callable(nominal):
         return nominal
-    forms = ("'online', 'bank:PATH', 'bank:NAME', '<scheme>:<arg>' for a registered scheme "
-             f"({', '.join(sorted(schemes()))}) or a callable (env, context_hat, rng) -> "
-             "NominalTrajectory")
-    if not isinstance(nominal, str):
-        raise ValueError(f"nominal must be {forms}; got {nominal!r}")
     if nominal == "online":
         return OnlineProvider()
-    scheme, sep, arg = nominal.partition(":")
-    known = schemes()
+    scheme, sep, arg = nominal.partition(":") if isinstance(nominal, str) else ("", "", "")
+    # The built-in table first: the installed plug-ins are read only for other schemes.
+    known = _SCHEMES if scheme in _SCHEMES else schemes()
     if not sep or scheme not in known:
-        raise ValueError(f"nominal must be {forms}; got {nominal!r}")
+        raise ValueError(
+            "nominal must be 'online', 'bank:PATH', 'bank:NAME', '<scheme>:<arg>' for a "
+            f"registered scheme ({', '.join(sorted(schemes()))}) or a callable (env, "
+            f"context_hat, rng) -> NominalTrajectory; got {nominal!r}")
     return load_entry_point(known[scheme])(arg)
 
 

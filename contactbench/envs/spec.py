@@ -225,9 +225,7 @@ class TaskSpec:
         Training defaults and the protocol sizes.
     assets
         Names from :func:`contactbench.geometry.assets.list_assets` the family
-        builds its scenes from.
-    needs_assets_dir
-        True when the family cannot run without scanned meshes.
+        builds its scenes from (the registry harness checks they exist).
     """
 
     family: str
@@ -240,7 +238,6 @@ class TaskSpec:
     train: TrainSpec = field(default_factory=TrainSpec)
     protocol: ProtocolSpec = field(default_factory=ProtocolSpec)
     assets: tuple[str, ...] = ()
-    needs_assets_dir: bool = False
 
     def feature(self, key: str) -> FeatureSpec:
         for f in self.features:

@@ -8,8 +8,6 @@ then depends on its seed only, not on the episodes before it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 from contactbench.envs.sim.backend import Body, Link, Shape, SimBackend, StateHandle
 
 TABLE_SHAPE = Shape("box", (1.4, 1.2, 0.05), (0.2, 0.0, -0.025))
@@ -52,11 +50,11 @@ class ParkedVariants:
     def seal(self) -> None:
         self.clean = self.world.save()
 
-    def reset(self, bodies: Sequence[Body] | None = None) -> None:
+    def reset(self) -> None:
         if self.clean is None:
             raise RuntimeError("seal() the scene before resetting it")
         self.world.restore(self.clean)
-        for b in self.movable if bodies is None else bodies:
+        for b in self.movable:
             self.world.set_mass(b, 0.0)
 
 

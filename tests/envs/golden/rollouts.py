@@ -2,7 +2,8 @@
 
 ``python -m tests.envs.golden.rollouts --write`` records them into this folder;
 ``--check`` reruns them and compares bit for bit (same machine only: another
-CPU may round differently). ``tests/envs/test_golden.py`` compares with a
+CPU may round differently); ``--sensitivity 1e-12`` measures how far a
+rounding-level nudge of the actions moves each case. ``tests/envs/test_golden.py`` compares with a
 tolerance that lets rounding through but no behaviour change.
 
 Each case is a fixed env, seed and action sequence; per step it keeps the
@@ -72,11 +73,16 @@ def _scalar_items(info: dict[str, Any]) -> dict[str, float]:
     return out
 
 
-def rollout(case: Case) -> dict[str, np.ndarray]:
-    """Run ``case``; arrays keyed ``reward``, ``info.<key>``, ``obs_sha``, ``obs.<key>``."""
+def rollout(case: Case, nudge: float = 0.0) -> dict[str, np.ndarray]:
+    """Run ``case``; arrays keyed ``reward``, ``info.<key>``, ``obs_sha``, ``obs.<key>``.
+
+    ``nudge`` perturbs every action by a relative ``nudge`` (and ``0.1 nudge``
+    absolute): what another CPU's rounding might do.
+    """
     env = gym.make(case.env_id, disable_env_checker=True, **case.kwargs)
     rng = np.random.default_rng(case.seed + 1)
     actions = rng.uniform(-1.0, 1.0, size=(case.steps, 6)) * case.action_scale
+    actions = actions * (1.0 + nudge) + 0.1 * nudge
     obs, info = env.reset(seed=case.seed)
     rows: list[dict[str, float]] = [_scalar_items(info) | {"reward": 0.0}]
     strings = {k: str(v) for k, v in info.items() if isinstance(v, str)}
@@ -126,7 +132,25 @@ def main(argv: list[str] | None = None) -> int:
     mode = ap.add_mutually_exclusive_group(required=True)
     mode.add_argument("--write", action="store_true", help="record the golden files")
     mode.add_argument("--check", action="store_true", help="compare bit for bit")
+    mode.add_argument("--sensitivity", type=float, metavar="NUDGE",
+                      help="rerun with every action nudged by NUDGE (e.g. 1e-12) and print how "
+                           "far each case moves from its golden file, and from which step")
     args = ap.parse_args(argv)
+    if args.sensitivity is not None:
+        for case in CASES:
+            want, got = load(case), rollout(case, args.sensitivity)
+            steps = np.zeros(len(want["reward"]))
+            worst = 0.0
+            for k, a in want.items():
+                if a.dtype.kind != "f" or k not in got:
+                    continue
+                d = np.nan_to_num(np.abs(a - got[k]))
+                worst = max(worst, float(d.max(initial=0.0)))
+                if k == "reward" or k.startswith("info."):
+                    steps = np.maximum(steps, d)
+            first = int(np.argmax(steps > 1e-5)) if (steps > 1e-5).any() else None
+            print(f"{case.name}: max |diff| {worst:.3g}; first step beyond 1e-5: {first}")
+        return 0
     bad = 0
     for case in CASES:
         got = rollout(case)

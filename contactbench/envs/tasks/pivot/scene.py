@@ -90,11 +90,15 @@ def pusher_frame(block: np.ndarray, tilt: float = 0.0) -> tuple[np.ndarray, np.n
     return Rotation.from_matrix(rot).as_quat(), np.array([-s * PAD_SIZE[0] / 2, 0.0, PAD_TIP])
 
 
+def problem_for(name: str, mass: float, mu_env: float) -> PivotProblem:
+    """The STOCS pivot problem the env plans for one (object, mass, friction)."""
+    return PivotProblem(object=name, mass=mass, mu_env=mu_env, mu_mnp=PLAN_MU_MNP,
+                        contact_offset=CONTACT_OFFSET[name])
+
+
 def plan_problem(ctx_hat: PivotContext) -> PivotProblem:
     """The STOCS pivot problem of an observed context (what :func:`cached_plan` solves)."""
-    return PivotProblem(object=ctx_hat.object, mass=float(ctx_hat.object_mass),
-                        mu_env=float(ctx_hat.mu_env), mu_mnp=PLAN_MU_MNP,
-                        contact_offset=CONTACT_OFFSET[ctx_hat.object])
+    return problem_for(ctx_hat.object, float(ctx_hat.object_mass), float(ctx_hat.mu_env))
 
 
 @lru_cache(maxsize=64)
@@ -104,8 +108,7 @@ def cached_plan(name: str, mass: float, mu_env: float) -> PlanResult[PivotPlan]:
     STOCS is deterministic, so a repeated context (the same seed reset twice,
     as Gymnasium's checker does) gets the identical plan at no cost.
     """
-    return plan_pivot(PivotProblem(object=name, mass=mass, mu_env=mu_env, mu_mnp=PLAN_MU_MNP,
-                                   contact_offset=CONTACT_OFFSET[name]))
+    return plan_pivot(problem_for(name, mass, mu_env))
 
 
 @cache
