@@ -150,10 +150,15 @@ class ObjectSpec:
     mesh: MeshRef = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "scale", _scale3(self.scale))
-        object.__setattr__(self, "fallback", _as_ref(self.fallback))
-        object.__setattr__(self, "mesh", MeshRef(self.asset, self.scale, self.pose,
-                                                 self.resolution_m))
+        _finish_mesh_fields(self)
+
+
+def _finish_mesh_fields(spec: ObjectSpec | EnvironmentSpec) -> None:
+    """Normalise the mesh fields an object and an environment share, and build ``mesh``."""
+    object.__setattr__(spec, "scale", _scale3(spec.scale))
+    object.__setattr__(spec, "fallback", _as_ref(spec.fallback))
+    object.__setattr__(spec, "mesh", MeshRef(spec.asset, spec.scale, spec.pose,
+                                             spec.resolution_m))
 
 
 @dataclass(frozen=True)
@@ -178,10 +183,7 @@ class EnvironmentSpec:
         if self.bounds is not None and not all(
                 hi > lo for lo, hi in zip(*self.bounds, strict=True)):
             raise FieldError("bounds", _BOUNDS_FORM, [list(b) for b in self.bounds])
-        object.__setattr__(self, "scale", _scale3(self.scale))
-        object.__setattr__(self, "fallback", _as_ref(self.fallback))
-        object.__setattr__(self, "mesh", MeshRef(self.asset, self.scale, self.pose,
-                                                 self.resolution_m))
+        _finish_mesh_fields(self)
 
 
 @dataclass(frozen=True)
