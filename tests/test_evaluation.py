@@ -127,3 +127,15 @@ def test_eval_cli_bad_input_is_one_clear_line(args, message):
     res = CliRunner().invoke(app, ["eval", *args, "--episodes", "1"])
     assert res.exit_code == 2
     assert message in res.output and "Traceback" not in res.output
+
+
+def test_a_policy_json_typo_is_refused_not_ignored(tmp_path):
+    # A misspelt key would otherwise leave the default features in place, silently.
+    (tmp_path / "policy.json").write_text(json.dumps({"entry_point": "p.py:make",
+                                                      "obs_feature": "rl"}))
+    with pytest.raises(ValueError, match=r"field 'obs_feature': unknown field; allowed fields "
+                                         r"are entry_point, obs_features, action_mode, name"):
+        load_policy(tmp_path)
+    (tmp_path / "policy.json").write_text(json.dumps({"entry_point": 3}))
+    with pytest.raises(ValueError, match=r"field 'entry_point': expected a string"):
+        load_policy(tmp_path)

@@ -8,12 +8,15 @@ line; ``verify`` exits 1 when the dataset has problems.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
 from rich.table import Table
+
+from contactbench.typed import load_value
 
 dataset_app = typer.Typer(help="Nominal banks and rollout datasets (LeRobot v3.0 layout).",
                           no_args_is_help=True, add_completion=False)
@@ -34,10 +37,9 @@ def parse_env_kwargs(text: str | None) -> dict:
         kwargs = json.loads(text)
     except ValueError as exc:
         raise ValueError(f"--env-kwargs must be a JSON object: {exc}") from None
-    if not isinstance(kwargs, dict):
-        raise ValueError("--env-kwargs must be a JSON object, e.g. "
-                         f"'{{\"objects\": [\"peg\"]}}'; got {text!r}")
-    return kwargs
+    # The values are the env's to check; the shape (an object with string keys) is ours.
+    return load_value(Mapping[str, Any], kwargs,
+                      where="--env-kwargs (a JSON object, e.g. '{\"objects\": [\"peg\"]}')")
 
 
 @dataset_app.command()

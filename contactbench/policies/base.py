@@ -25,11 +25,12 @@ import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
 from contactbench.envs.base import ACTION_MODES, FEATURE_PRESETS
+from contactbench.typed import load_dataclass
 
 MANIFEST = "policy.json"
 
@@ -83,6 +84,20 @@ class OpenLoopPolicy:
         return np.zeros(6, dtype=np.float32)
 
 
+Preset = Literal[tuple(FEATURE_PRESETS)]
+ActionMode = Literal[ACTION_MODES]
+
+
+@dataclass(frozen=True)
+class _ManifestFile:
+    """``policy.json`` as written: ``entry_point`` is required, the rest has defaults."""
+
+    entry_point: str
+    obs_features: Preset = "pcip"
+    action_mode: ActionMode = "residual"
+    name: str | None = None
+
+
 @dataclass(frozen=True)
 class PolicyManifest:
     """The parsed ``policy.json`` of a policy package."""
@@ -102,18 +117,12 @@ class PolicyManifest:
             raw = json.loads(path.read_text())
         except json.JSONDecodeError as e:
             raise ValueError(f"{path} is not valid JSON: {e}") from None
-        if not isinstance(raw, dict) or not isinstance(raw.get("entry_point"), str):
+        if not isinstance(raw, dict):
             raise ValueError(f"{path} must be a JSON object with a string 'entry_point' "
                              "('module:function' or 'file.py:function')")
-        obs = raw.get("obs_features", "pcip")
-        mode = raw.get("action_mode", "residual")
-        if obs not in FEATURE_PRESETS:
-            raise ValueError(f"{path}: obs_features must be one of {tuple(FEATURE_PRESETS)}; "
-                             f"got {obs!r}")
-        if mode not in ACTION_MODES:
-            raise ValueError(f"{path}: action_mode must be one of {ACTION_MODES}; got {mode!r}")
-        entry = _MOVED_ENTRY_POINTS.get(raw["entry_point"], raw["entry_point"])
-        return cls(entry, obs, mode, str(raw.get("name", directory.name)))
+        m = load_dataclass(_ManifestFile, raw, where=str(path))
+        entry = _MOVED_ENTRY_POINTS.get(m.entry_point, m.entry_point)
+        return cls(entry, m.obs_features, m.action_mode, m.name or directory.name)
 
 
 def _import_entry(entry_point: str, directory: Path):

@@ -144,3 +144,12 @@ def test_cli_verify_and_info(reference, tmp_path) -> None:
     bad = runner.invoke(dataset_app, ["verify", str(tmp_path)])
     assert bad.exit_code == 1 and "meta/contactbench.json is missing" in bad.output
     assert runner.invoke(dataset_app, ["info", str(tmp_path / "x")]).exit_code == 2
+
+
+def test_env_kwargs_must_be_an_object_with_names():
+    from contactbench.datasets.cli import parse_env_kwargs
+
+    assert parse_env_kwargs('{"objects": ["peg"]}') == {"objects": ["peg"]}
+    assert parse_env_kwargs(None) == {}
+    with pytest.raises(ValueError, match=r"--env-kwargs .*expected a mapping.*got \[1\]"):
+        parse_env_kwargs("[1]")
