@@ -7,10 +7,10 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
 from contactbench import __version__
+from contactbench.console import fail, make_console
 
 app = typer.Typer(help="contactbench: contact-rich manipulation benchmark.",
                   no_args_is_help=True, add_completion=False)
@@ -28,7 +28,7 @@ def _register_subapps() -> None:
 
 _register_subapps()
 # Tables stay readable when piped (rich falls back to 80 columns otherwise).
-console = Console(width=None if Console().is_terminal else 120)
+console = make_console(120)
 
 
 def _version(value: bool) -> None:
@@ -45,10 +45,6 @@ def main(
     """contactbench: contact-rich manipulation benchmark."""
 
 
-def _fail(message: str) -> None:
-    """Bad input: one clear line on stderr and exit code 2, no traceback."""
-    Console(stderr=True).print(f"[red]error:[/red] {message}")
-    raise typer.Exit(2)
 
 
 def registered_env_ids() -> list[str]:
@@ -110,7 +106,7 @@ def bench_geometry(
                                   progress=step)
         except ValueError as exc:
             progress.stop()
-            _fail(str(exc))
+            fail(str(exc))
         result = None
         if speed:
             progress.update(task, description="speed figures")
@@ -161,7 +157,7 @@ def _env_ids(ids: str | None) -> list[str]:
     chosen = [i.strip() for i in ids.split(",") if i.strip()]
     bad = [i for i in chosen if i not in known]
     if bad:
-        _fail(f"unknown env ids {bad}; registered: {', '.join(known)}")
+        fail(f"unknown env ids {bad}; registered: {', '.join(known)}")
     return chosen
 
 
@@ -192,7 +188,7 @@ def bench_envs(
             progress.update(task, advance=1, description=env_id)
 
         if steps < rounds:
-            _fail(f"--steps ({steps}) must be at least --rounds ({rounds})")
+            fail(f"--steps ({steps}) must be at least --rounds ({rounds})")
         result = eb.throughput(chosen, steps=steps, reference=reference, rounds=rounds,
                                progress=step)
     ref = result["reference"].get(eb.REFERENCE_ID, {}).get("steps_per_s")
@@ -235,7 +231,7 @@ def bench_nominal(
     levels = [p.strip() for p in perturbations.split(",") if p.strip()]
     bad = [p for p in levels if p not in PERTURBATIONS]
     if bad or split not in SPLITS:
-        _fail(f"perturbations must come from {PERTURBATIONS} and split from {SPLITS}; got "
+        fail(f"perturbations must come from {PERTURBATIONS} and split from {SPLITS}; got "
               f"{perturbations!r}, {split!r}")
     rows = []
     with Progress(console=console, transient=True) as progress:
@@ -290,13 +286,13 @@ def eval_cmd(
 
     _env_ids(env_id)
     if split not in SPLITS:
-        _fail(f"--split must be one of {SPLITS}; got {split!r}")
+        fail(f"--split must be one of {SPLITS}; got {split!r}")
     if perturbation not in PERTURBATIONS:
-        _fail(f"--perturbation must be one of {PERTURBATIONS}; got {perturbation!r}")
+        fail(f"--perturbation must be one of {PERTURBATIONS}; got {perturbation!r}")
     try:
         pol = load_policy(policy)
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     seeds = episode_seeds(seed, episodes)
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[ok]} ok"), console=console, transient=True) as bar:
@@ -350,12 +346,12 @@ def train_cmd(
         cfg = make_config(env_id, method, budget, seed, perturbation=perturbation,
                           env_kwargs=parse_env_kwargs(env_kwargs))
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     out = out or Path("runs") / env_id.split("/")[-1] / f"{method}-{budget}-s{seed}"
     try:
         trainer = Trainer(cfg, out)
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     done = trainer.done_iterations
     if done:
         console.print(f"resuming {out} from iteration {done}")
@@ -406,7 +402,7 @@ def _stocs_tasks(tasks_file: Path | None, names: str | None, assets_dir: Path | 
                              "STOCS-3D meshes folder or leave it out for the stand-ins")
         return stocs.select_tasks(stocs.load_tasks(tasks_file), names)
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
 
 
 def _run_with_progress(tasks, oracles: list[str], time_limit: float, assets_dir: Path | None,
@@ -432,7 +428,7 @@ def _run_with_progress(tasks, oracles: list[str], time_limit: float, assets_dir:
                                         assets_dir=assets_dir, progress=step, plot_dir=plot)
             except ValueError as exc:
                 progress.stop()
-                _fail(str(exc))
+                fail(str(exc))
     return rows
 
 
@@ -472,9 +468,9 @@ def reproduce_stocs(
     try:
         OracleConfig.named(oracle)
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     if mu_strategy is not None and mu_strategy not in MU_STRATEGIES:
-        _fail(f"--mu-strategy must be one of {', '.join(MU_STRATEGIES)}; got {mu_strategy!r}")
+        fail(f"--mu-strategy must be one of {', '.join(MU_STRATEGIES)}; got {mu_strategy!r}")
     # One setting across the tasks, e.g. to measure it everywhere (BENCHMARKS.md).
     overrides = {k: v for k, v in (("mu_strategy", mu_strategy),
                                    ("proximal_weight", proximal_weight)) if v is not None}
@@ -532,7 +528,7 @@ def reproduce_pcip(
     try:
         seed_list = [int(s) for s in seeds.split(",") if s.strip()]
     except ValueError:
-        _fail(f"--seeds must be comma-separated integers; got {seeds!r}")
+        fail(f"--seeds must be comma-separated integers; got {seeds!r}")
     env_list = [e.strip() for e in envs.split(",")] if envs else list(pcip.ENVS)
     method_list = [m.strip() for m in methods.split(",")] if methods else list(pcip.ALL_METHODS)
     with console.status("reproduce pcip") as status:
@@ -540,7 +536,7 @@ def reproduce_pcip(
             rows = pcip.run(budget, out, envs=env_list, methods=method_list, seeds=seed_list,
                             episodes=episodes, progress=lambda msg: status.update(msg))
         except ValueError as exc:
-            _fail(str(exc))
+            fail(str(exc))
     agg = pcip.aggregate(rows, reps=reps)
     conds = [pcip.condition_label(s, p) for _, s, p in pcip.CONDITIONS]
     for env, per_method in agg.items():

@@ -18,7 +18,7 @@ ROOT = Path(contactbench.__file__).resolve().parent
 # Lower number = lower layer; a module may import its own layer or any below.
 LAYERS: dict[str, int] = {
     "contactbench.paths": 0, "contactbench.stats": 0, "contactbench.scorecard": 0,
-    "contactbench.typed": 0,
+    "contactbench.typed": 0, "contactbench.console": 0,
     "contactbench.geometry": 1,
     "contactbench.planners": 2,
     "contactbench.envs": 3, "contactbench": 3,  # the package root registers the envs

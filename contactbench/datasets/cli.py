@@ -16,17 +16,14 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from contactbench.console import fail, make_console
 from contactbench.typed import load_value
 
 dataset_app = typer.Typer(help="Nominal banks and rollout datasets (LeRobot v3.0 layout).",
                           no_args_is_help=True, add_completion=False)
-console = Console(width=None if Console().is_terminal else 120)
+console = make_console(120)
 
 
-def _fail(message: str, code: int = 2) -> None:
-    """Bad input: one clear line on stderr and exit code 2, no traceback."""
-    Console(stderr=True).print(f"[red]error:[/red] {message}", highlight=False, soft_wrap=True)
-    raise typer.Exit(code)
 
 
 def parse_env_kwargs(text: str | None) -> dict:
@@ -70,21 +67,21 @@ def generate(
     try:
         kwargs = parse_env_kwargs(env_kwargs)
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     if policy is not None:
         from contactbench.policies import load_policy
 
         try:
             load_policy(policy)
         except ValueError as exc:
-            _fail(str(exc))
+            fail(str(exc))
     try:
         spec = GenerateSpec(env_id=env_id, split=split, perturbation=perturbation,
                             episodes=episodes, seed=seed, policy=policy, env_kwargs=kwargs)
         res = run(spec, out, workers=workers, executor=executor, ray_address=ray_address,
                   progress=not quiet)
     except (ValueError, DatasetError) as exc:
-        _fail(str(exc))
+        fail(str(exc))
     c = res.manifest["counts"]
     verb = "already complete" if res.generated == 0 and res.skipped == spec.episodes else (
         f"generated {res.generated}" + (f", resumed past {res.skipped}" if res.skipped else ""))
@@ -107,7 +104,7 @@ def info(
         s = summary(path)
         ds = load(path)
     except DatasetError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     if as_json:
         console.print_json(json.dumps(s))
         return
@@ -148,7 +145,7 @@ def verify(path: Annotated[Path, typer.Argument(help="Dataset folder.")]) -> Non
     from contactbench.datasets.verify import verify as check
 
     if not path.is_dir():
-        _fail(f"{path} is not a folder; pass a dataset folder written by "
+        fail(f"{path} is not a folder; pass a dataset folder written by "
               "`contactbench dataset generate`")
     problems = check(path)
     if problems:
@@ -179,7 +176,7 @@ def export_minari_cmd(
     try:
         where = export_minari(path, dataset_id, root=minari_root, overwrite=overwrite)
     except (DatasetError, ValueError) as exc:
-        _fail(str(exc))
+        fail(str(exc))
     console.print(f"Minari dataset {dataset_id} written to {where}", highlight=False)
 
 

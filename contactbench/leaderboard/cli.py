@@ -15,14 +15,14 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
+from contactbench.console import fail, make_console
 from contactbench.leaderboard.store import DEFAULT_DB
 
 leaderboard_app = typer.Typer(help="The leaderboard: serve it, submit to it, show it.",
                               no_args_is_help=True)
-console = Console(width=None if Console().is_terminal else 140)
+console = make_console(140)
 
 DB_ENV = "CONTACTBENCH_LEADERBOARD_DB"
 _Server = Annotated[str | None, typer.Option(
@@ -33,15 +33,11 @@ _Protocol = Annotated[str, typer.Option("--protocol", help="Protocol version (1,
 _Env = Annotated[str, typer.Option("--env", help="Env id, e.g. contactbench/Insert-v0.")]
 
 
-def _fail(message: str) -> None:
-    """Bad input: one clear line on stderr and exit code 2, no traceback."""
-    Console(stderr=True).print(f"[red]error:[/red] {message}", markup=True, highlight=False)
-    raise typer.Exit(2)
 
 
 def _target(server: str | None, db: str | None) -> None:
     if (server is None) == (db is None):
-        _fail("pass exactly one of --server URL (a running leaderboard) or --db URL (the store)")
+        fail("pass exactly one of --server URL (a running leaderboard) or --db URL (the store)")
 
 
 def _http(server: str, method: str, path: str, **kw: Any) -> Any:
@@ -50,13 +46,13 @@ def _http(server: str, method: str, path: str, **kw: Any) -> Any:
     try:
         r = httpx.request(method, server.rstrip("/") + path, timeout=60.0, **kw)
     except httpx.HTTPError as exc:
-        _fail(f"cannot reach the leaderboard at {server}: {exc}")
+        fail(f"cannot reach the leaderboard at {server}: {exc}")
     if r.status_code >= 400:
         try:
             detail = r.json().get("detail")
         except ValueError:
             detail = r.text[:500]
-        _fail(f"the leaderboard answered {r.status_code}: {detail}")
+        fail(f"the leaderboard answered {r.status_code}: {detail}")
     return r.json()
 
 
@@ -64,9 +60,9 @@ def _read_json_file(path: Path) -> Any:
     try:
         return json.loads(path.read_text())
     except OSError as exc:
-        _fail(f"cannot read {path}: {exc}")
+        fail(f"cannot read {path}: {exc}")
     except json.JSONDecodeError as exc:
-        _fail(f"{path} is not valid JSON: {exc}")
+        fail(f"{path} is not valid JSON: {exc}")
 
 
 def build_payload(files: list[Path], method: str, url: str | None, training_seed: int,
@@ -78,7 +74,7 @@ def build_payload(files: list[Path], method: str, url: str | None, training_seed
         raw = _read_json_file(f)
         if isinstance(raw, dict) and ("results" in raw or "runs" in raw):
             if len(files) > 1:
-                _fail(f"{f} is a whole submission; pass it alone, not with other files")
+                fail(f"{f} is a whole submission; pass it alone, not with other files")
             payload = dict(raw)
         elif isinstance(raw, list):
             docs.extend(raw)
@@ -141,7 +137,7 @@ def serve(
         app = create_app(db, protocols=tuple(protocol or ("1",)),
                          verify_limits=SandboxLimits(memory_mb=memory_mb))
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     if host not in ("127.0.0.1", "localhost", "::1"):
         console.print(f"[yellow]warning:[/yellow] binding {host}: the leaderboard is reachable "
                       "from other machines", markup=True)
@@ -179,7 +175,7 @@ def submit(
         store = Store(db)
         entry = submit_self_reported(store, payload, (protocol or "1",))
     except ValueError as exc:  # SubmissionError included
-        _fail(str(exc) if isinstance(exc, SubmissionError) else f"--db: {exc}")
+        fail(str(exc) if isinstance(exc, SubmissionError) else f"--db: {exc}")
     _print_entry(_ranked(store, entry.env_id, entry.protocol_version, entry.id), db)
 
 
@@ -212,7 +208,7 @@ def verify(
     """Have the leaderboard evaluate a policy package on its hidden seeds (verified entry)."""
     _target(server, db)
     if not (policy_dir / "policy.json").is_file():
-        _fail(f"{policy_dir} is not a policy package: it has no policy.json")
+        fail(f"{policy_dir} is not a policy package: it has no policy.json")
     if server is not None:
         _verify_remote(server, policy_dir, env_id, method, url, protocol, wait)
         return
@@ -235,7 +231,7 @@ def verify(
                                          package_sha256=sha, accepted=(version,),
                                          protocol_version=version)
     except ValueError as exc:
-        _fail(str(exc) if isinstance(exc, SubmissionError) else f"{exc}")
+        fail(str(exc) if isinstance(exc, SubmissionError) else f"{exc}")
     limits = SandboxLimits(memory_mb=memory_mb, step_timeout_s=step_timeout)
     with _progress_bar() as bar:
         total = proto.env(env_id).episodes_per_condition * len(proto.conditions)
@@ -256,7 +252,7 @@ def _verify_remote(server: str, policy_dir: Path, env_id: str, method: str, url:
     try:
         data = zip_package(policy_dir)
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     fields = {"env": env_id, "method": method, "url": url or ""}
     if protocol:
         fields["protocol_version"] = protocol
@@ -330,12 +326,12 @@ def show(
             proto.env(env_id)
             store = Store(db or DEFAULT_DB)
         except ValueError as exc:
-            _fail(str(exc))
+            fail(str(exc))
         entries = [e.to_json() for e in store.entries(env_id, version)]
     try:
         proto = get_protocol(version)
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     conditions = [(c.key, c.label) for c in proto.conditions]
     console.print(entries_table(env_id, version, entries, conditions))
 
@@ -385,7 +381,7 @@ def seed(
         proto = get_protocol(protocol)
         envs = [proto.env(e).env_id for e in (env_ids or sorted(proto.envs))]
     except ValueError as exc:
-        _fail(str(exc))
+        fail(str(exc))
     for env_id in envs:
         e = proto.env(env_id)
         docs = []
