@@ -10,7 +10,7 @@ import typer
 from rich.table import Table
 
 from contactbench import __version__
-from contactbench.console import fail, make_console
+from contactbench.console import fail, make_console, requires_extra
 
 app = typer.Typer(help="contactbench: contact-rich manipulation benchmark.",
                   no_args_is_help=True, add_completion=False)
@@ -338,8 +338,10 @@ def train_cmd(
     )
 
     from contactbench.datasets.cli import parse_env_kwargs
-    from contactbench.policies.config import make_config
-    from contactbench.policies.runner import Trainer
+
+    with requires_extra("train"):
+        from contactbench.policies.config import make_config
+        from contactbench.policies.runner import Trainer
 
     _env_ids(env_id)
     try:
@@ -523,7 +525,8 @@ def reproduce_pcip(
     reps: Annotated[int, typer.Option(min=100, help="Bootstrap resamples (rliable).")] = 50_000,
 ) -> None:
     """Figs. 7.7 / 7.8: train, evaluate ID/OOD x none/narrow/wide, IQM with 95% CIs."""
-    from contactbench.reproduce import pcip
+    with requires_extra("train"):
+        from contactbench.reproduce import pcip
 
     try:
         seed_list = [int(s) for s in seeds.split(",") if s.strip()]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import NoReturn
 
 import typer
@@ -24,4 +26,23 @@ def fail(message: str, code: int = 2) -> NoReturn:
     raise typer.Exit(code)
 
 
-__all__ = ["fail", "make_console"]
+# The optional extras (pyproject.toml) and the top-level modules each brings.
+EXTRAS: dict[str, tuple[str, ...]] = {
+    "train": ("torch", "rsl_rl", "tensordict"),
+    "server": ("fastapi", "starlette", "uvicorn", "jinja2", "multipart"),
+}
+
+
+@contextmanager
+def requires_extra(extra: str) -> Iterator[None]:
+    """Turn a missing module of ``extra`` into one line saying what to install."""
+    try:
+        yield
+    except ModuleNotFoundError as exc:
+        if (exc.name or "").split(".")[0] not in EXTRAS[extra]:
+            raise
+        fail(f"this command needs contactbench's {extra!r} extra ({exc.name} is not "
+             f"installed); pip install 'contactbench[{extra}]'")
+
+
+__all__ = ["EXTRAS", "fail", "make_console", "requires_extra"]

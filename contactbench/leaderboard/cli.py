@@ -17,7 +17,7 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
-from contactbench.console import fail, make_console
+from contactbench.console import fail, make_console, requires_extra
 from contactbench.leaderboard.store import DEFAULT_DB
 
 leaderboard_app = typer.Typer(help="The leaderboard: serve it, submit to it, show it.",
@@ -128,10 +128,12 @@ def serve(
     = 4096,
 ) -> None:
     """Run the leaderboard web app (pages, JSON API, upload forms)."""
-    import uvicorn
-
-    from contactbench.leaderboard.server import create_app
     from contactbench.leaderboard.verify import SandboxLimits
+
+    with requires_extra("server"):
+        import uvicorn
+
+        from contactbench.leaderboard.server import create_app
 
     try:
         app = create_app(db, protocols=tuple(protocol or ("1",)),
@@ -212,7 +214,7 @@ def verify(
     if server is not None:
         _verify_remote(server, policy_dir, env_id, method, url, protocol, wait)
         return
-    from contactbench.leaderboard.server import unpack_package, zip_package
+    from contactbench.leaderboard.packages import unpack_package, zip_package
     from contactbench.leaderboard.store import Store
     from contactbench.leaderboard.submissions import (
         SubmissionError,
@@ -247,7 +249,7 @@ def verify(
 
 def _verify_remote(server: str, policy_dir: Path, env_id: str, method: str, url: str | None,
                    protocol: str | None, wait: bool) -> None:
-    from contactbench.leaderboard.server import zip_package
+    from contactbench.leaderboard.packages import zip_package
 
     try:
         data = zip_package(policy_dir)

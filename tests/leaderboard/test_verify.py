@@ -9,8 +9,8 @@ import zipfile
 import httpx
 import pytest
 
+from contactbench.leaderboard.packages import zip_package
 from contactbench.leaderboard.protocol import SMOKE
-from contactbench.leaderboard.server import zip_package
 from contactbench.leaderboard.verify import SandboxLimits, verify_policy
 from tests.leaderboard.lb_helpers import PIVOT
 
