@@ -135,8 +135,8 @@ the bottle the top face is the nozzle's 10.8 mm flat tip (offsets up to
 off the axis, so the push there also lifts the lying bottle directly. For
 planning the choice matters little as long as the point is on the top
 (see :func:`plan_pivot` for the success rates); off it, it fails: at -0.5
-the bottle's point is on the cap's side and 0 of 10 planned (measured with
-an earlier set-up). A mesh object gets 0, the centre.
+the bottle's point is on the cap's side and 0 of 10 planned (BENCHMARKS.md,
+"Pivot planner defaults"). A mesh object gets 0, the centre.
 """
 
 ACTIVE_FORCE_N = 1e-3
@@ -369,9 +369,9 @@ class PivotProblem:
         Environment SDF grid spacing, m, and the corner inset of
         :func:`section_cloud` (at least 1 mm). 1 mm instead of the 2 mm of the thesis' 2-D
         tasks: the SDF's gradient is blurred one cell around the block's
-        inner corner, where the object starts and ends; measured on an
-        earlier set-up (MVO, contour cloud alone), 5 of 10 pegs failed the
-        checker's friction cone with 2 mm, 1 of 10 with 1 mm.
+        inner corner, where the object starts and ends, and 2 mm failed the
+        checker's friction cone 5 times as often (BENCHMARKS.md, "Pivot
+        planner defaults").
     contact_offset
         Where c_mnp sits on the top face: abscissa ``contact_offset *
         thickness / 2`` from the section's centre line, object frame, +1 the
@@ -381,9 +381,9 @@ class PivotProblem:
         1e-5 instead of STOCS-3D's 1e-3: both poses are known exactly
         (:func:`touching_pose`), and a 1 mm box let knot 0's contacts
         wander into the blurred corner cell of the SDF, so the first run
-        failed the cone check more often and the retry ran (an earlier
-        set-up with MVO: peg median 3.3 s with 1e-3, 2.0 s with 1e-5, 30 of
-        30 SUCCESS either way). The goal is then upright within 4e-5 rad.
+        failed the cone check more often and the retry ran (slower, same
+        successes: BENCHMARKS.md, "Pivot planner defaults"). The goal is then
+        upright within 4e-5 rad.
     time_limit
         Seconds for :func:`plan_pivot` (all its runs) before TIMEOUT.
     """
@@ -658,8 +658,8 @@ def plan_pivot(problem: PivotProblem, cfg: StocsConfig | None = None,
     match the final poses and the checker may find friction just outside
     the cone (3 of 60 samples, seed 1, by 1e-3 to 3e-3 N); attempt 1, which
     iterates until the step is small too, planned all three. It is the
-    fallback, not the default, because it is slower (an earlier set-up,
-    box, 20 samples: median 7.6 s against 6.3 s).
+    fallback, not the default, because it is slower (BENCHMARKS.md, "Pivot
+    planner defaults").
 
     Measured (this machine, one thread, masses and mu_env the standard
     values times U[0.8, 1.2], :data:`DEFAULT_CONTACT_OFFSET`): seed 0, 10

@@ -91,8 +91,7 @@ class InsertEnv(NominalTaskEnv):
     the hole (``info["success"]``), judged at the end of the episode.
 
     **Version History.** v0: first release (pybullet, 250 Hz physics, 50 Hz
-    control). Revised before any release on 2026-12-15: two-direction
-    friction (was Bullet's cone).
+    control).
     """
 
     task: ClassVar[TaskSpec] = SPEC

@@ -80,8 +80,7 @@ class PivotEnv(NominalTaskEnv):
     end of the episode (``info["success"]``).
 
     **Version History.** v0: first release (pybullet, 250 Hz physics, 50 Hz
-    control, STOCS planned online at reset). Revised before any release on
-    2026-12-15: 5000 N/m horizontal impedance (was 3000).
+    control, STOCS planned online at reset).
     """
 
     task: ClassVar[TaskSpec] = SPEC
