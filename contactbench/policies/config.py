@@ -27,8 +27,8 @@ class PPOConfig:
     rsl-rl's learnable std is unbounded, and the entropy coefficient of 1.0
     drives it to whatever bound it has. Gaussian noise on an open-loop
     residual costs a scripted nominal most of its successes (12 episodes,
-    ``benchmarks/results/insert_residual_noise.json``): std 0 -> 8/12,
-    0.05 -> 3/12, 0.1 -> 2/12, 0.2 and 0.3 -> 0/12. So exploration starts at
+    ``benchmarks/results/insert_residual_noise.json``): std 0 -> 6/12,
+    0.05 -> 3/12, 0.1 -> 1/12, 0.2 and 0.3 -> 0/12. So exploration starts at
     0.05 and is capped at 0.1 (5 mm/s, 0.05 rad/s) unless the task sets
     tighter values; the actor's output layer starts near zero
     (``small_init``) so a residual policy starts at the open loop, as

@@ -422,7 +422,8 @@ def test_run_tasks_on_a_tiny_push_and_plot_it(tasks, tmp_path):
     assert row["outer_iters"] >= 1 and row["time_s"] > 0
     assert row["time_ratio"] == pytest.approx(22.91 / row["time_s"])
     json.dumps(row)  # JSON-friendly
-    png = Path(row["plot"])
+    assert row["plot"] == Path(row["plot"]).name  # a name in the plot folder, no path
+    png = tmp_path / "plots" / row["plot"]
     assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -67,7 +67,8 @@ def run_task(task: StocsTask, oracle: str = "tamvo+sd+ts", time_limit: float = 6
         from contactbench.reproduce.stocs.plot import plot_task
 
         out = Path(plot_dir) / f"{task.name}_{oracle.replace('+', '_')}.png"
-        row["plot"] = str(plot_task(problem, result, out, title=_plot_title(task, row)))
+        # The file's name in the --plot folder: results files carry no machine paths.
+        row["plot"] = plot_task(problem, result, out, title=_plot_title(task, row)).name
     return row
 
 

@@ -25,8 +25,8 @@ SPEC = TaskSpec(
     planner="scripted-insertion",
     train=TrainSpec(
         # Gaussian noise on the open-loop residual (Insert narrow, 12 episodes,
-        # benchmarks/results/insert_residual_noise.json): std 0 -> 8/12 inserted,
-        # 0.05 -> 3/12, 0.1 -> 2/12. At std 0.05 -> 0.1 the first 25 iterations of
+        # benchmarks/results/insert_residual_noise.json): std 0 -> 6/12 inserted,
+        # 0.05 -> 3/12, 0.1 -> 1/12. At std 0.05 -> 0.1 the first 25 iterations of
         # cpu-small RRL inserted 1 of 20 training episodes; at 0.01 -> 0.02, 11 of 20
         # (the open loop's rate; runs in BENCHMARKS.md).
         init_std=0.01, max_std=0.02,
