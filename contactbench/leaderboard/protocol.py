@@ -192,11 +192,14 @@ def _envs(smoke: bool) -> Mapping[str, EnvProtocol]:
     return MappingProxyType(out)
 
 
+_STANDARD_ENVS = _envs(smoke=False)
+_SIZES = "/".join(sorted({str(e.episodes_per_condition) for e in _STANDARD_ENVS.values()}))
+
 #: The leaderboard's protocol: each family's episodes per condition (50 for the thesis' tasks).
 STANDARD = Protocol(
     version="1",
-    description="6 conditions (ID/OOD x none/narrow/wide), 50 episodes each, full task",
-    envs=_envs(smoke=False),
+    description=f"6 conditions (ID/OOD x none/narrow/wide), {_SIZES} episodes each, full task",
+    envs=_STANDARD_ENVS,
 )
 
 #: A tiny protocol for tests and demos: one episode per condition, one variant
