@@ -313,6 +313,9 @@ class ConvergenceTerms:
     # still relaxed can pass it with single pairs far above the final bound.
     relaxation: float = 0.0
     relaxation_final: float = 0.0
+    # The largest single pair's gap (true geometry where the problem has it):
+    # the summed condition 2 alone passes a few pairs far over the bound.
+    comp_max: float = 0.0
 
 
 def convergence_failures(c: ConvergenceTerms, tol: Tolerances) -> list[str]:
@@ -322,6 +325,8 @@ def convergence_failures(c: ConvergenceTerms, tol: Tolerances) -> list[str]:
         fails.append(f"step {c.step_norm:.3g} > {tol.step * max(c.n_xz, 1):.3g}")
     if c.comp_gap > tol.gap * max(c.n_cc, 1):
         fails.append(f"complementarity {c.comp_gap:.3g} > {tol.gap * max(c.n_cc, 1):.3g}")
+    if c.comp_max > tol.gap:
+        fails.append(f"complementarity of one pair {c.comp_max:.3g} > {tol.gap:.3g}")
     if c.balance > tol.balance * c.n_steps:
         fails.append(f"balance {c.balance:.3g} > {tol.balance * c.n_steps:.3g}")
     if not c.penetration < tol.penetration * c.n_steps:
@@ -476,12 +481,16 @@ class ExchangeOutcome:
 
 def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], IndexSet],
              cfg: ExchangeConfig, progress: Callable[[IterationRecord], None] | None = None,
+             accept: Callable[[np.ndarray], list[str]] | None = None,
              ) -> ExchangeOutcome:
     """Alg. 4.1 (with Alg. 3.1's line search and penalty) on any exchange problem.
 
     Never raises for a planning failure: an inner solver that proves
     infeasibility gives INFEASIBLE, an exhausted iteration budget
-    NOT_CONVERGED, and the time limit TIMEOUT.
+    NOT_CONVERGED, and the time limit TIMEOUT. ``accept(w)``, if given, is
+    the final test an iterate must also pass to count as converged (its
+    failures are reported like the conditions'), so that the loop never
+    stops on an iterate the planner's own checker would reject.
     """
     t0 = time.perf_counter()
     index = IndexSet(problem.n_steps)
@@ -534,6 +543,8 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
         x, z = problem.unpack(w)
         step_norm = float(ls.alpha * problem.step_norm(w_k, sol.w))
         fails = convergence_failures(problem.convergence(w, step_norm), cfg.tolerances)
+        if accept is not None and (not fails or all(f.startswith("step") for f in fails)):
+            fails += [f"check: {f}" for f in accept(w)]
         if not ls.accepted:
             # alpha = 0 makes condition 1 hold trivially; a rejected step is
             # no evidence that the iterates have settled.

@@ -9,6 +9,7 @@ import pytest
 import trimesh
 
 from contactbench.geometry import PointCloud, build_sdf, surface_points
+from contactbench.geometry.transforms import quat_to_matrix
 from contactbench.planners import sip
 from contactbench.planners.result import PlanStatus
 from contactbench.planners.stocs import (
@@ -124,6 +125,81 @@ def test_checker_rejects_force_at_points_off_the_floor(cube_result):
     assert check_trajectory(prob, res.trajectory).passed
 
 
+def _lift(traj, h):
+    poses = traj.poses.copy()
+    poses[:, 2] += h
+    return dataclasses.replace(traj, poses=poses)
+
+
+def _max_pair_gap(prob, traj) -> tuple[float, float]:
+    """(largest f_n * phi over points, largest per-knot mean), computed here by hand."""
+    worst, worst_mean = 0.0, 0.0
+    for t, (y, f) in enumerate(zip(traj.contact_points, traj.contact_forces, strict=True)):
+        # The floor's normal is +z everywhere.
+        phi = prob.env_sdf.value(y @ quat_to_matrix(traj.poses[t, 3:]).T + traj.poses[t, :3])
+        prod = np.maximum(f[:, 2], 0) * np.maximum(phi, 0)
+        worst, worst_mean = max(worst, prod.max()), max(worst_mean, prod.mean())
+    return float(worst), float(worst_mean)
+
+
+def _lift_for_gap(prob, traj, target: float) -> float:
+    lo, hi = 0.0, 1e-3
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if _max_pair_gap(prob, _lift(traj, mid))[0] < target else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def test_checker_rejects_force_held_off_the_surface_that_a_knot_mean_passes(cube_result):
+    # The whole trajectory held a fraction of a millimetre above the floor with
+    # its forces unchanged, and four more bottom points per knot in the index
+    # set carrying nothing (as on a dense scan): balance, cone, integration,
+    # start and goal all still hold; only the per-point f_n * phi says the
+    # weight is carried at a distance.
+    prob, res = cube_result
+    extra = np.array([[x, y, 0.0] for x in (-0.01, 0.01) for y in (-0.01, 0.01)])
+    diluted = dataclasses.replace(
+        res.trajectory, contact_points=[np.vstack([y, extra])
+                                        for y in res.trajectory.contact_points],
+        contact_forces=[np.vstack([f, np.zeros((4, 3))]) for f in res.trajectory.contact_forces])
+    h = _lift_for_gap(prob, diluted, 1.8e-4)
+    lifted = _lift(diluted, h)
+    worst, worst_mean = _max_pair_gap(prob, lifted)
+    assert worst == pytest.approx(1.8e-4, rel=1e-3) and worst_mean < 1e-4
+    rep = check_trajectory(prob, lifted)
+    assert [f.split()[0] for f in rep.failures] == ["complementarity"], rep.failures
+    assert rep.complementarity_gap == pytest.approx(1.8e-4, rel=1e-2)
+
+
+@pytest.mark.parametrize(("factor", "passes"), [(0.9, True), (1.1, False)])
+def test_checker_complementarity_limit_is_per_point(cube_result, factor, passes):
+    prob, res = cube_result
+    limit = check_trajectory(prob, res.trajectory).failures == [] and 1e-4
+    lifted = _lift(res.trajectory, _lift_for_gap(prob, res.trajectory, factor * limit))
+    rep = check_trajectory(prob, lifted)
+    assert rep.passed is passes, rep.failures
+    if not passes:
+        assert rep.failures[0].startswith("complementarity")
+
+
+@pytest.mark.parametrize(("force", "passes"), [(0.8e-3, True), (1.2e-3, False)])
+def test_checker_rejects_force_beyond_the_activity_threshold(cube_result, force, passes):
+    # A point on the cube's top face, 5 cm over the floor, pushed down: f_n * phi
+    # stays under 1e-4 N m, but the point is beyond d_max = 1 cm.
+    prob, res = cube_result
+    t = 3
+    pts = [p.copy() for p in res.trajectory.contact_points]
+    frc = [f.copy() for f in res.trajectory.contact_forces]
+    pts[t] = np.vstack([pts[t], [0.0, 0.0, A]])
+    frc[t] = np.vstack([frc[t], [0.0, 0.0, force]])
+    rep = check_trajectory(prob, dataclasses.replace(res.trajectory, contact_points=pts,
+                                                     contact_forces=frc))
+    assert rep.far_force == pytest.approx(force, rel=1e-6)
+    assert rep.passed is passes, rep.failures
+    if not passes:
+        assert [f.split()[0] for f in rep.failures] == ["force"], rep.failures
+
+
 def test_checker_rejects_a_missed_goal(cube_result):
     prob, res = cube_result
     short = dataclasses.replace(prob, goal=np.array([0, 0.05, 0, 0, 0, 0, 1.0]))
@@ -231,3 +307,22 @@ def test_index_activity_reads_the_normal_forces_and_true_distances(floor_sdf):
         # MVO puts every step's closest point in every step; at its own step it
         # lies at the closest distance, elsewhere no closer.
         assert np.min(dist[t]) == pytest.approx(d_closest[t], abs=1e-9)
+
+
+def test_position_bounds_bound_every_knot_and_refuse_a_start_outside(floor_sdf):
+    from contactbench.planners.stocs import StocsNLP
+
+    box = np.array([[-0.01, -0.02, -0.001], [0.01, 0.05, 0.002]])
+    prob = _cube_push(floor_sdf, position_bounds=box)
+    nlp = StocsNLP(prob, StocsConfig())
+    nlp.build(sip.IndexSet(prob.knots), 0, nlp.initial_guess())
+    lo = nlp._built["lbx"][: prob.knots * 13].reshape(prob.knots, 13)
+    hi = nlp._built["ubx"][: prob.knots * 13].reshape(prob.knots, 13)
+    assert np.array_equal(lo[1:-1, :3], np.repeat(box[:1], prob.knots - 2, axis=0))
+    assert np.array_equal(hi[1:-1, :3], np.repeat(box[1:], prob.knots - 2, axis=0))
+    res = plan(prob, StocsConfig(exchange=sip.ExchangeConfig(time_limit=120)))
+    assert res.status is PlanStatus.SUCCESS, res.diagnostics
+    pos = res.trajectory.poses[:, :3]
+    assert np.all(pos >= box[0] - 1e-3) and np.all(pos <= box[1] + 1e-3)
+    with pytest.raises(ValueError, match="goal position .* outside position_bounds"):
+        _cube_push(floor_sdf, position_bounds=[[-0.01, -0.02, -0.001], [0.01, 0.02, 0.002]])

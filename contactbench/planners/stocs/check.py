@@ -35,7 +35,8 @@ class CheckReport:
     max_penetration_m: float
     balance_residual: float
     cone_violation: float
-    complementarity_gap: float
+    complementarity_gap: float  # largest f_n * max(phi, 0) of any point carrying force
+    far_force: float  # largest normal force on a point beyond the activity threshold
     start_error: float  # beyond the problem's start tolerance
     goal_error: float
     kinematic_residual: float
@@ -51,6 +52,7 @@ class CheckReport:
                 "balance_residual": self.balance_residual,
                 "cone_violation": self.cone_violation,
                 "complementarity_gap": self.complementarity_gap,
+                "far_force": self.far_force,
                 "start_error": self.start_error, "goal_error": self.goal_error,
                 "kinematic_residual": self.kinematic_residual,
                 "friction_power": self.friction_power, "check_passed": self.passed}
@@ -99,7 +101,7 @@ def check_trajectory(problem: StocsProblem, traj: StocsTrajectory,
     # Penetration of every cloud point, not only the index points.
     depth = -np.minimum(closest_points(p.cloud.points, p.env_sdf, poses).distance, 0.0)
     grav = np.array([0.0, 0.0, -GRAVITY * p.mass])
-    bal, cone, comp, power = [], [], [], []
+    bal, cone, comp, far, power = [], [], [], [], []
     for t in range(n):
         r, pos = rots[t], poses[t, :3]
         com_w = r @ p.com + pos
@@ -115,10 +117,11 @@ def check_trajectory(problem: StocsProblem, traj: StocsTrajectory,
             force = force + f.sum(axis=0)
             torque = torque + np.cross(pw - com_w, f).sum(axis=0)
             cone.append(_cone_excess(f, nrm, p.mu_env).max())
-            fn = np.einsum("ij,ij->i", f, nrm)
-            # Condition 2 of section 4.3.2 per knot: |z|^T |g| <= eps_gap * n_cc,
-            # i.e. the mean f_n * phi over the knot's index points.
-            comp.append(float(np.mean(np.maximum(fn, 0) * np.maximum(phi, 0))))
+            fn = np.maximum(np.einsum("ij,ij->i", f, nrm), 0.0)
+            # Per point, as STOCS-3D bounds f_n * d: a per-knot mean lets a few
+            # touching points hide force carried millimetres off the surface.
+            comp.append(float(np.max(fn * np.maximum(phi, 0))))
+            far.append(float(np.max(np.where(phi > tol.activity_m, fn, 0.0))))
             v_pt = traj.linear_velocity[t] + np.cross(traj.angular_velocity[t], pw - pos)
             v_tan = v_pt - np.einsum("ij,ij->i", v_pt, nrm)[:, None] * nrm
             f_tan = f - fn[:, None] * nrm
@@ -141,6 +144,7 @@ def check_trajectory(problem: StocsProblem, traj: StocsTrajectory,
     rep = CheckReport(
         max_penetration_m=float(depth.max()), balance_residual=float(max(bal)),
         cone_violation=float(max(cone)), complementarity_gap=float(max(comp, default=0.0)),
+        far_force=float(max(far, default=0.0)),
         start_error=float(s_err), goal_error=float(g_err), kinematic_residual=float(max(kin)),
         friction_power=float(max(power, default=0.0)))
     checks = [
@@ -148,6 +152,8 @@ def check_trajectory(problem: StocsProblem, traj: StocsTrajectory,
         ("balance", rep.balance_residual, tol.balance, "N or N m"),
         ("friction cone", rep.cone_violation, tol.cone, "N"),
         ("complementarity", rep.complementarity_gap, tol.complementarity, "N m"),
+        (f"force beyond the activity threshold ({tol.activity_m:.3g} m)", rep.far_force,
+         tol.cone, "N"),
         ("start pose (beyond its tolerance)", rep.start_error, 1e-6, "m or rad"),
         ("goal pose (beyond its tolerance)", rep.goal_error, 1e-6, "m or rad"),
         ("integration", rep.kinematic_residual, tol.integration, "m or rad"),

@@ -215,7 +215,7 @@ class StocsNLP:
         w = ca.SX.sym("w", lay.size)
         tau = self.cfg.complementarity.at(k)
         g, lbg, ubg = [], [], []
-        comp, balance = [], []
+        comp, comp_vel, balance = [], [], []
 
         def add(expr, lo, hi):
             g.append(expr)
@@ -277,9 +277,10 @@ class StocsNLP:
                     slip = gam + ca.dot(vt, tdirs[j])
                     add(slip, 0.0, ca.inf)  # eq. 4.7e
                     add(slip * fe[j], -ca.inf, tau)
-                    comp.append(slip * fe[j])
+                    comp_vel.append(slip * fe[j])
                 add(psi * gam, -ca.inf, tau)
-                comp += [fn * phi, psi * gam]
+                comp.append(fn * phi)
+                comp_vel.append(psi * gam)
             # Balance, eq. 4.6; quasi-dynamic: net wrench = M v_t / dt (v_0 = 0).
             if p.dynamics == "quasi_dynamic":
                 force -= p.mass * vel / p.dt
@@ -312,9 +313,12 @@ class StocsNLP:
             nlp={"x": w, "f": obj, "g": gv}, f=ca.Function("f", [w], [obj]),
             bases=bases,
             g=ca.Function("g", [w], [gv]),
-            comp=ca.Function("comp", [w], [ca.vertcat(*comp) if comp else ca.SX.zeros(0)]),
+            comp=ca.Function("comp", [w], [ca.vertcat(*comp, *comp_vel) if comp
+                                            else ca.SX.zeros(0)]),
+            comp_vel=ca.Function("comp_vel", [w], [ca.vertcat(*comp_vel) if comp_vel
+                                                    else ca.SX.zeros(0)]),
             balance=ca.Function("bal", [w], [ca.vertcat(*balance)]),
-            n_cc=len(comp), index=index.copy(), tau=tau)
+            n_cc=len(comp) + len(comp_vel), index=index.copy(), tau=tau)
 
     def _ipopt(self, max_iter: int, time_left: float) -> dict:
         return {"ipopt.print_level": 5 if self.cfg.verbose else 0, "print_time": False,
@@ -343,6 +347,10 @@ class StocsNLP:
             kl[:, 10:13], kh[:, 10:13] = -vmax, vmax
             kl[0, 7:13] = kh[0, 7:13] = 0.0
             pose_cols = slice(0, 7)
+        if p.position_bounds is not None:
+            cols = [0, 2] if p.planar else [0, 1, 2]
+            kl[:, :len(cols)] = np.maximum(kl[:, :len(cols)], p.position_bounds[0, cols])
+            kh[:, :len(cols)] = np.minimum(kh[:, :len(cols)], p.position_bounds[1, cols])
         goal = p.goal.copy()
         if not p.planar and np.dot(goal[3:], p.start[3:]) < 0:
             goal[3:] = -goal[3:]
@@ -429,11 +437,17 @@ class StocsNLP:
         comp = np.asarray(b["comp"](w)).ravel()
         bal = np.asarray(b["balance"](w)).ravel()
         pen = np.abs(np.minimum(self.full_geometry_distance(w), 0.0)).sum()
+        # The per-pair bound on f_n * phi uses the true SDF, as the checker does.
+        fn, dist = self.index_activity(*self.unpack(w), b["index"])
+        pair = [np.maximum(f, 0) * np.maximum(d, 0) for f, d in zip(fn, dist, strict=True)]
+        comp_max = max([float(np.abs(np.asarray(b["comp_vel"](w))).max(initial=0.0)),
+                        *[float(v.max(initial=0.0)) for v in pair]])
         return sip.ConvergenceTerms(step_norm=step_norm, n_xz=len(w),
                                     comp_gap=float(np.abs(comp).sum()), n_cc=b["n_cc"],
                                     balance=float(np.abs(bal).sum()), n_steps=self.n_steps,
                                     penetration=float(pen), relaxation=b["tau"],
-                                    relaxation_final=self.cfg.complementarity.tau_min)
+                                    relaxation_final=self.cfg.complementarity.tau_min,
+                                    comp_max=comp_max)
 
     # -- output ----------------------------------------------------------------------
     def trajectory(self, w: np.ndarray) -> StocsTrajectory:

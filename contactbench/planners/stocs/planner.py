@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -40,7 +41,14 @@ def plan(problem: StocsProblem, cfg: StocsConfig | None = None,
     def oracle(poses: np.ndarray, index: sip.IndexSet) -> sip.IndexSet:
         return sip.run_oracle(poses, index, nlp.closest, cfg.oracle, nlp.disturb)
 
-    out = sip.exchange(nlp, oracle, cfg.exchange, progress)
+    # The activity threshold of the check is the oracle's: points farther off
+    # are never in the index set, so they may carry no force.
+    check = dataclasses.replace(cfg.check, activity_m=cfg.oracle.d_max)
+
+    def accept(w: np.ndarray) -> list[str]:
+        return check_trajectory(problem, nlp.trajectory(w), check).failures
+
+    out = sip.exchange(nlp, oracle, cfg.exchange, progress, accept)
     elapsed = time.perf_counter() - t0
     stats = {"outer_iters": len(out.history),
              "index_points": sip.mean_index_points(out.history),
@@ -54,7 +62,7 @@ def plan(problem: StocsProblem, cfg: StocsConfig | None = None,
     if out.w is None:
         return PlanResult(out.status, None, stats, [out.message])
     traj = nlp.trajectory(out.w)
-    report = check_trajectory(problem, traj, cfg.check)
+    report = check_trajectory(problem, traj, check)
     stats.update(report.figures())
     diagnostics = [out.message, *report.failures]
     status = out.status

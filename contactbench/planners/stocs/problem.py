@@ -85,6 +85,12 @@ class StocsProblem:
         (STOCS-3D: 1e-3).
     force_max
         Upper bound on every force component, N (STOCS-3D: 10).
+    velocity_max
+        Bound on every linear velocity component, m/s.
+    position_bounds
+        (2, 3) box [[xmin, ymin, zmin], [xmax, ymax, zmax]] on the object
+        frame's origin at every knot (planar: only x and z are used); None:
+        unbounded. Start and goal must lie inside it.
     """
 
     cloud: PointCloud
@@ -106,6 +112,7 @@ class StocsProblem:
     goal_tol: float = 1e-3
     force_max: float = 10.0
     velocity_max: float = 1.0
+    position_bounds: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         dim = 3 if self.planar else 7
@@ -137,6 +144,20 @@ class StocsProblem:
         if self.planar and self.friction_edges != 2:
             raise ValueError("planar problems use friction_edges=2 (the two tangent "
                              "directions of the plane)")
+        if self.position_bounds is not None:
+            box = np.asarray(self.position_bounds, dtype=np.float64)
+            if box.shape != (2, 3) or not np.all(np.isfinite(box)) or np.any(box[1] <= box[0]):
+                raise ValueError("position_bounds must be a (2, 3) box [[xmin, ymin, zmin], "
+                                 f"[xmax, ymax, zmax]] with max > min; got "
+                                 f"{self.position_bounds!r}")
+            object.__setattr__(self, "position_bounds", box)
+            cols = [0, 2] if self.planar else [0, 1, 2]
+            for name in ("start", "goal"):
+                pos = self.se3(getattr(self, name))[:3]
+                if np.any(pos[cols] < box[0, cols]) or np.any(pos[cols] > box[1, cols]):
+                    raise ValueError(f"{name} position {pos.tolist()} lies outside "
+                                     f"position_bounds {box.tolist()}; widen the bounds or "
+                                     f"move the {name}")
 
     def se3(self, poses: np.ndarray) -> np.ndarray:
         """(..., 7) SE(3) poses of problem poses ((..., 3) when planar)."""
@@ -147,13 +168,17 @@ class StocsProblem:
 class ComplementaritySchedule:
     """tau_k = max(tau_0 * rho^k, tau_min) for both complementarities.
 
-    Defaults: start loose (IPCC's 0.01 and 0.2 of thesis ch. 3 code) and end at
-    STOCS-3D's fixed 1e-4 from the fourth iteration on.
+    Defaults: start loose (IPCC's 0.01 of thesis ch. 3 code) and end, from
+    the fourth iteration on, at half the checker's per-point bound (STOCS-3D
+    ends at the bound itself): pairs sit at their bound at a solution, and
+    the true SDF differs from the linearised one the bound applies to, so a
+    bound equal to the acceptance test leaves acceptance to rounding. rho
+    0.15 (ch. 3: 0.2) keeps the fourth iteration.
     """
 
     tau_0: float = 1e-2
-    rho: float = 0.2
-    tau_min: float = 1e-4
+    rho: float = 0.15
+    tau_min: float = 5e-5
 
     def at(self, k: int) -> float:
         return max(self.tau_0 * self.rho**k, self.tau_min)
@@ -166,11 +191,12 @@ class CheckTolerances:
     penetration_m: deepest penetration of any cloud point (1 mm);
     balance: per-knot net wrench residual (0.01 N and N m);
     cone: friction-cone excess |f_t| - mu f_n (N);
-    complementarity: mean of f_n * max(phi, 0) over each knot's index points
-    (N m), true SDF: condition 2 of section 4.3.2 (|z|^T |g| <= eps_gap n_cc)
-    per knot with the thesis' eps_gap = 1e-4 (ch. 5's values; STOCS-3D's
-    relaxation bound). Per pair, not per knot: a per-knot sum at ch. 3's
-    1e-2 N m lets a point 1 mm off the surface carry 10 N;
+    complementarity: f_n * max(phi, 0) of every point carrying force (N m),
+    true SDF, per point as STOCS-3D bounds f_n * d (its comp_threshold 1e-4);
+    a per-knot mean (condition 2 of section 4.3.2 read literally) let a
+    scanned plate carry 0.8 N on points 0.4-0.8 mm off its support;
+    activity_m: beyond this distance a point may carry no normal force (more
+    than ``cone``); the planner sets it to its oracle's d_max;
     integration: backward-Euler residual between knots (m, rad).
     Start and goal are checked against the problem's own tolerances.
     """
@@ -179,6 +205,7 @@ class CheckTolerances:
     balance: float = 1e-2
     cone: float = 1e-3
     complementarity: float = 1e-4
+    activity_m: float = 1e-2
     integration: float = 1e-6
 
 
