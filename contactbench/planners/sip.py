@@ -467,7 +467,9 @@ class IterationRecord:
     setup_s: float = 0.0
     solve_s: float = 0.0
     line_search_s: float = 0.0
-    derive_s: float = 0.0  # the part of solve_s before the solver's first iteration
+    # Deriving the NLP's gradient, Jacobian and Hessian (in setup_s when a new
+    # structure is built) and creating the solver (in solve_s).
+    derive_s: float = 0.0
 
 
 @dataclass

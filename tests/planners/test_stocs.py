@@ -18,6 +18,7 @@ from contactbench.planners.stocs import (
     StocsProblem,
     plan,
 )
+from contactbench.planners.stocs import CheckTolerances
 from contactbench.planners.stocs.check import check_trajectory
 
 A = 0.05  # cube edge, m
@@ -182,19 +183,24 @@ def test_checker_complementarity_limit_is_per_point(cube_result, factor, passes)
         assert rep.failures[0].startswith("complementarity")
 
 
-@pytest.mark.parametrize(("force", "passes"), [(0.8e-3, True), (1.2e-3, False)])
+@pytest.mark.parametrize(("force", "passes"), [(0.9e-2, True), (1.1e-2, False)])
 def test_checker_rejects_force_beyond_the_activity_threshold(cube_result, force, passes):
-    # A point on the cube's top face, 5 cm over the floor, pushed down: f_n * phi
-    # stays under 1e-4 N m, but the point is beyond d_max = 1 cm.
+    # A point on the cube's side, 5 mm over the floor, pushed down with the
+    # activity threshold at 2 mm: f_n * phi stays under 1e-4 N m, but the point
+    # is beyond the threshold and carries more than the balance tolerance.
     prob, res = cube_result
     t = 3
     pts = [p.copy() for p in res.trajectory.contact_points]
     frc = [f.copy() for f in res.trajectory.contact_forces]
-    pts[t] = np.vstack([pts[t], [0.0, 0.0, A]])
+    # The support moves that much force from its most loaded point, so balance holds.
+    frc[t][np.argmax(frc[t][:, 2]), 2] -= force
+    pts[t] = np.vstack([pts[t], [A / 2, 0.0, 5e-3]])
     frc[t] = np.vstack([frc[t], [0.0, 0.0, force]])
+    tol = dataclasses.replace(CheckTolerances(), activity_m=2e-3)
     rep = check_trajectory(prob, dataclasses.replace(res.trajectory, contact_points=pts,
-                                                     contact_forces=frc))
+                                                     contact_forces=frc), tol)
     assert rep.far_force == pytest.approx(force, rel=1e-6)
+    assert rep.complementarity_gap < 1e-4
     assert rep.passed is passes, rep.failures
     if not passes:
         assert [f.split()[0] for f in rep.failures] == ["force"], rep.failures
@@ -264,11 +270,56 @@ def test_unknown_barrier_update_is_refused():
         StocsConfig(mu_strategy="probing")
 
 
-def test_time_split_puts_solver_creation_inside_the_solve(cube_result):
+def test_time_split_accounts_for_derivation(cube_result):
     st = cube_result[1].stats
     parts = sum(st[f"time_{p}_s"] for p in ("oracle", "setup", "solve", "line_search"))
-    assert 0 < st["time_derive_s"] < st["time_solve_s"]
+    assert 0 < st["time_derive_s"] < st["time_setup_s"] + st["time_solve_s"]
     assert parts <= st["time_s"]
+
+
+def test_structures_are_reused_across_outer_iterations(cube_result):
+    st = cube_result[1].stats
+    assert 1 <= st["structures"] < st["outer_iters"], st
+
+
+def test_padded_structure_solves_the_same_problem(floor_sdf, cube_result):
+    # The same P(Y^k) through a structure with exactly enough slots and through
+    # one with three times as many unused ones: the same solution.
+    from contactbench.planners.stocs import StocsNLP
+    from contactbench.planners.stocs.structure import MpccStructure
+
+    prob, res = cube_result
+    index = sip.IndexSet(prob.knots)
+    # Four bottom points around the centre, so that the floor can hold the cube.
+    pts = prob.cloud.points
+    on_floor = np.flatnonzero(pts[:, 2] < 1e-9)
+    bottom = {int(on_floor[np.argmax(s * pts[on_floor, 0] + c * pts[on_floor, 1])])
+              for s in (-1, 1) for c in (-1, 1)}
+    assert len(bottom) == 4
+    for t in range(prob.knots):
+        for i in bottom:
+            assert index.add(t, prob.cloud.points[i], int(i), 0.0)
+    sols = []
+    for slots in (4, 12):
+        nlp = StocsNLP(prob, StocsConfig())
+        fixed = MpccStructure(prob, nlp.cfg, slots)
+        nlp.structure = lambda needed, fixed=fixed: fixed
+        x = nlp.initial_guess()
+        nlp.build(index, 3, x)
+        assert nlp._built["structure"].slots == slots
+        sol = nlp.solve(nlp.pack(x, nlp.zero_forces(index)), 200, 60.0)
+        assert sol.success, sol.message
+        traj = nlp.trajectory(sol.w)
+        sols.append((traj, nlp.objective(sol.w)))
+        unused = [sol.w[sl][4 * (2 + nlp.d):] for sl in nlp._built["layout"].env]
+        assert all(np.all(u == 0.0) for u in unused)
+    (a, fa), (b, fb) = sols
+    # The split of the weight over four points is only weakly determined (by the
+    # 1e-2 force regularisation), so poses and net forces are compared, at IPOPT's tol.
+    assert np.allclose(a.poses, b.poses, atol=1e-4)
+    net = [np.array([f.sum(axis=0) for f in t.contact_forces]) for t in (a, b)]
+    assert np.allclose(*net, atol=1e-3)
+    assert fa == pytest.approx(fb, rel=1e-3)
 
 
 def test_proximal_term_keeps_the_inner_solution_near_the_iterate(floor_sdf):

@@ -10,7 +10,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from contactbench.geometry.queries import closest_points
@@ -23,76 +22,16 @@ from contactbench.geometry.transforms import (
     xz_to_se3,
 )
 from contactbench.planners import sip
-from contactbench.planners.stocs.problem import (
-    GRAVITY,
-    StocsConfig,
-    StocsProblem,
-    StocsTrajectory,
+from contactbench.planners.stocs.problem import StocsConfig, StocsProblem, StocsTrajectory
+from contactbench.planners.stocs.structure import (
+    PAD_SLOT,
+    SLOT_PARAMS,
+    Layout,
+    MpccStructure,
+    cone_edges,
+    slot_bucket,
+    tangent_basis,
 )
-
-# -- symbolic helpers -------------------------------------------------------------------
-
-
-def _quat_matrix_sx(q):
-    x, y, z, w = q[0], q[1], q[2], q[3]
-    return ca.vertcat(
-        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)),
-        ca.horzcat(2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)),
-        ca.horzcat(2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)))
-
-
-def _quat_mul_sx(a, b):
-    va, wa = a[:3], a[3]
-    vb, wb = b[:3], b[3]
-    v = wa * vb + wb * va + ca.cross(va, vb)
-    return ca.vertcat(v, wa * wb - ca.dot(va, vb))
-
-
-def _exp_quat_sx(r):
-    """Unit quaternion of the rotation vector r: [r sin(s)/(2s)... ] with s = |r| / 2.
-
-    sin(s)/s and cos(s) as Taylor series in s^2 (smooth at r = 0; error below
-    1e-12 for s <= 0.3).
-    """
-    s2 = ca.sumsqr(r) / 4
-    sinc = 1 - s2 / 6 + s2**2 / 120 - s2**3 / 5040 + s2**4 / 362880
-    cos = 1 - s2 / 2 + s2**2 / 24 - s2**3 / 720 + s2**4 / 40320 - s2**5 / 3628800
-    return ca.vertcat(r * (sinc / 2), cos)
-
-
-def _tangent_basis(n: np.ndarray, planar: bool, axis: int | None = None,
-                   ) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit tangents orthogonal to unit n (numpy).
-
-    3-D: t1 = n x e_axis normalised (``axis`` defaults to the world axis least
-    aligned with n), t2 = n x t1. Planar: t1 = (n_z, 0, -n_x) in the x-z
-    plane and t2 = 0.
-    """
-    if planar:
-        return np.array([n[2], 0.0, -n[0]]), np.zeros(3)
-    a = np.eye(3)[int(np.argmin(np.abs(n))) if axis is None else axis]
-    t1 = np.cross(n, a)
-    t1 /= np.linalg.norm(t1)
-    return t1, np.cross(n, t1)
-
-
-def _edges(d: int, planar: bool) -> np.ndarray:
-    """(d, 2) coefficients of the edges on the tangent basis (t1, t2)."""
-    if planar:
-        return np.array([[1.0, 0.0], [-1.0, 0.0]])
-    ang = 2 * np.pi * np.arange(d) / d
-    return np.stack([np.cos(ang), np.sin(ang)], axis=1)
-
-
-@dataclass
-class _Layout:
-    """Where each group of variables sits in the NLP vector w."""
-
-    pose: slice  # all knot variables
-    mnp: slice
-    env: list[slice]  # per knot: (M_t, 1 + d + 1) block
-    size: int
-
 
 class StocsNLP:
     """The exchange problem of STOCS: builds P(Y^k), solves it, measures it.
@@ -107,8 +46,9 @@ class StocsNLP:
         self.d = problem.friction_edges
         self.K = len(problem.contact.points)
         self.n_pose = 6 if problem.planar else 13
-        self.edges = _edges(self.d, problem.planar)
+        self.edges = cone_edges(self.d, problem.planar)
         self._built: dict | None = None
+        self._structures: dict[int, MpccStructure] = {}
 
     # -- geometry ------------------------------------------------------------------
     def poses(self, x: np.ndarray) -> np.ndarray:
@@ -160,18 +100,15 @@ class StocsNLP:
     def zero_forces(self, index: sip.IndexSet) -> list[np.ndarray]:
         return [np.zeros((m, 2 + self.d)) for m in index.counts()]
 
-    def _layout(self, counts: np.ndarray) -> _Layout:
-        n_knot = self.n_steps * self.n_pose
-        n_mnp = self.n_steps * self.K * (1 + self.d)
-        env, off = [], n_knot + n_mnp
-        for m in counts:
-            size = int(m) * (2 + self.d)
-            env.append(slice(off, off + size))
-            off += size
-        return _Layout(slice(0, n_knot), slice(n_knot, n_knot + n_mnp), env, off)
-
     def pack(self, x: np.ndarray, z: list[np.ndarray]) -> np.ndarray:
-        return np.concatenate([x, *[zi.ravel() for zi in z]])
+        """One NLP vector of the current structure: z's rows fill each knot's first slots."""
+        st = self._built["structure"]
+        w = np.zeros(st.layout.size)
+        w[: st.layout.mnp.stop] = x
+        for t, zt in enumerate(z):
+            sl = st.layout.env[t]
+            w[sl.start: sl.start + zt.size] = zt.ravel()
+        return w
 
     def index_activity(self, x: np.ndarray, z: list[np.ndarray], index: sip.IndexSet,
                        ) -> tuple[list[np.ndarray], list[np.ndarray]]:
@@ -184,8 +121,10 @@ class StocsNLP:
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
         lay = self._built["layout"]
+        counts = self._built["index"].counts()
         x = w[: lay.mnp.stop].copy()
-        z = [w[s].reshape(-1, 2 + self.d).copy() for s in lay.env]
+        z = [w[s].reshape(-1, 2 + self.d)[:m].copy() for s, m in zip(lay.env, counts,
+                                                                       strict=True)]
         return x, z
 
     def interpolate(self, w0: np.ndarray, w1: np.ndarray, alpha: float) -> np.ndarray:
@@ -198,127 +137,65 @@ class StocsNLP:
         return w
 
     # -- the MPCC --------------------------------------------------------------------
-    def _knot(self, kv):
-        """Symbolic R, p, v, omega (world) of one knot's variables."""
-        if self.p.planar:
-            x, z, th, om, vx, vz = (kv[i] for i in range(6))
-            c, s = ca.cos(th), ca.sin(th)
-            # Rotation by theta about -y (see transforms.xz_to_se3).
-            rot = ca.vertcat(ca.horzcat(c, 0, -s), ca.horzcat(0, 1, 0), ca.horzcat(s, 0, c))
-            return rot, ca.vertcat(x, 0, z), ca.vertcat(vx, 0, vz), ca.vertcat(0, -om, 0)
-        rot = _quat_matrix_sx(kv[3:7])
-        return rot, kv[0:3], kv[10:13], kv[7:10]
+    @property
+    def structures_built(self) -> list[int]:
+        """Slot counts of the structures derived so far."""
+        return sorted(self._structures)
+
+    def structure(self, needed: int) -> MpccStructure:
+        """The cached structure with enough slots for ``needed`` points per knot."""
+        fits = [n for n in self._structures if needed <= n <= 2 * max(needed, 2)]
+        if fits:
+            return self._structures[min(fits)]
+        st = MpccStructure(self.p, self.cfg, slot_bucket(needed))
+        self._structures[st.slots] = st
+        return st
 
     def build(self, index: sip.IndexSet, k: int, x: np.ndarray) -> None:
-        p, d, K, N = self.p, self.d, self.K, self.n_steps
-        lay = self._layout(index.counts())
-        w = ca.SX.sym("w", lay.size)
-        tau = self.cfg.complementarity.at(k)
-        g, lbg, ubg = [], [], []
-        comp, comp_vel, balance = [], [], []
-
-        def add(expr, lo, hi):
-            g.append(expr)
-            n = expr.numel()
-            lbg.append(np.full(n, lo))
-            ubg.append(np.full(n, hi))
-
-        kvs = [w[t * self.n_pose:(t + 1) * self.n_pose] for t in range(N)]
-        mnp = ca.reshape(w[lay.mnp], (1 + d) * K, N)
-        grav = ca.DM([0.0, 0.0, -GRAVITY * p.mass])
-        cn = p.contact.normals
-        ct = [_tangent_basis(n, p.planar) for n in cn]
+        """P(Y^k): the parameters of a cached structure at the iterate x (eq. 4.8)."""
+        p, d, N = self.p, self.d, self.n_steps
+        counts = index.counts()
+        n_built = len(self._structures)
+        st = self.structure(int(max(counts.max(initial=0), 1)))
+        # Reported with the solve it is made for, as creating a solver was before.
+        derive_s = st.derive_s if len(self._structures) > n_built else 0.0
+        S = st.slots
+        par = np.tile(PAD_SLOT, (N, S, 1))
         poses_now = self.poses(x)
         bases: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        inertia = ca.DM(p.inertia)
         for t in range(N):
-            rot, pos, vel, om = self._knot(kvs[t])
-            com_w = rot @ ca.DM(p.com) + pos
-            force = ca.SX(grav)
-            torque = ca.SX.zeros(3)
-            for j in range(K):
-                fk = mnp[j * (1 + d):(j + 1) * (1 + d), t]
-                dirs = [cn[j]] + [a * ct[j][0] + b * ct[j][1] for a, b in self.edges]
-                f_obj = sum(fk[i] * ca.DM(dirs[i]) for i in range(1 + d))
-                f_w = rot @ f_obj
-                add(p.mu_mnp * fk[0] - ca.sum1(fk[1:]), 0.0, ca.inf)  # eq. 4.5 cone
-                force += f_w
-                torque += ca.cross(rot @ ca.DM(p.contact.points[j]) + pos - com_w, f_w)
             pts = index.points[t]
-            blk = ca.reshape(w[lay.env[t]], 2 + d, len(pts)) if len(pts) else None
+            if not len(pts):
+                continue
             rot_now = quat_to_matrix(poses_now[t, 3:])
-            pw_now = pts @ rot_now.T + poses_now[t, :3] if len(pts) else np.zeros((0, 3))
-            phi_now, grad_now = p.env_sdf.query(pw_now) if len(pts) else (None, None)
-            for i, y in enumerate(pts):
-                fn, fe, gam = blk[0, i], blk[1:1 + d, i], blk[1 + d, i]
-                pw = rot @ ca.DM(y) + pos
-                # First-order SDF model at the current iterate: exact for planar
-                # faces and re-linearised every outer iteration; the merit and
-                # the checker use the true SDF (see the package docstring).
-                n0 = grad_now[i] / max(np.linalg.norm(grad_now[i]), 1e-12)
-                if not np.any(n0):
-                    n0 = np.array([0.0, 0.0, 1.0])
-                phi = phi_now[i] + ca.dot(ca.DM(n0), pw - ca.DM(pw_now[i]))
-                nrm = ca.DM(n0)
-                t1n, t2n = _tangent_basis(n0, p.planar)
-                bases.append((n0, t1n, t2n))
-                t1, t2 = ca.DM(t1n), ca.DM(t2n)
-                tdirs = [a * t1 + b * t2 for a, b in self.edges]
-                f_w = fn * nrm + sum(fe[j] * tdirs[j] for j in range(d))
-                force += f_w
-                torque += ca.cross(pw - com_w, f_w)
-                add(phi, 0.0, ca.inf)  # eq. 4.3, phi >= 0
-                add(fn * phi, -ca.inf, tau)  # eq. 4.3, relaxed
-                psi = p.mu_env * fn - ca.sum1(fe)
-                add(psi, 0.0, ca.inf)  # eq. 4.4
-                vp = vel + ca.cross(om, rot @ ca.DM(y))
-                vt = vp - nrm * ca.dot(nrm, vp)
-                for j in range(d):
-                    slip = gam + ca.dot(vt, tdirs[j])
-                    add(slip, 0.0, ca.inf)  # eq. 4.7e
-                    add(slip * fe[j], -ca.inf, tau)
-                    comp_vel.append(slip * fe[j])
-                add(psi * gam, -ca.inf, tau)
-                comp.append(fn * phi)
-                comp_vel.append(psi * gam)
-            # Balance, eq. 4.6; quasi-dynamic: net wrench = M v_t / dt (v_0 = 0).
-            if p.dynamics == "quasi_dynamic":
-                force -= p.mass * vel / p.dt
-                torque -= rot @ inertia @ rot.T @ om / p.dt
-            res = ca.vertcat(force[0], force[2], torque[1]) if p.planar else ca.vertcat(
-                force, torque)
-            add(res, 0.0, 0.0)
-            balance.append(res)
-            if t > 0:
-                _, pos0, _, _ = self._knot(kvs[t - 1])
-                add(pos - pos0 - vel * p.dt, 0.0, 0.0)  # eq. 4.7d
-                if p.planar:
-                    add(kvs[t][2] - kvs[t - 1][2] - kvs[t][3] * p.dt, 0.0, 0.0)
-                else:
-                    add(kvs[t][3:7] - _quat_mul_sx(_exp_quat_sx(om * p.dt), kvs[t - 1][3:7]),
-                        0.0, 0.0)
-            elif not p.planar:
-                add(ca.sumsqr(kvs[t][3:7]) - 1, 0.0, 0.0)
-        lbx, ubx = self._bounds(lay, index)
-        gv = ca.vertcat(*g)
-        # Regularised feasibility problem; see StocsConfig.force_weight.
-        kmat = ca.reshape(w[lay.pose], self.n_pose, N)
-        vel_rows = [4, 5, 3] if p.planar else list(range(7, 13))
-        obj = (self.cfg.force_weight * ca.sumsqr(w[lay.mnp.start:])
-               + self.cfg.velocity_weight * ca.sumsqr(kmat[vel_rows, :]))
+            pw_now = pts @ rot_now.T + poses_now[t, :3]
+            phi_now, grad_now = p.env_sdf.query(pw_now)
+            nrm = grad_now / np.maximum(np.linalg.norm(grad_now, axis=1, keepdims=True), 1e-12)
+            nrm[~np.any(grad_now, axis=1)] = [0.0, 0.0, 1.0]
+            for i in range(len(pts)):
+                t1, t2 = tangent_basis(nrm[i], p.planar)
+                bases.append((nrm[i], t1, t2))
+                par[t, i] = np.r_[pts[i], pw_now[i], phi_now[i], nrm[i], t1, t2]
+        values = par.reshape(-1)
         if self.cfg.proximal_weight > 0:
-            obj += self.cfg.proximal_weight * ca.sumsqr(w[lay.pose] - ca.DM(x[lay.pose]))
+            values = np.concatenate([values, x[st.layout.pose]])
+        tau = self.cfg.complementarity.at(k)
+        used = np.zeros(N * S, dtype=bool)
+        for t in range(N):
+            used[t * S: t * S + counts[t]] = True
+        in_use = np.where(st.g_slot >= 0, used[np.maximum(st.g_slot, 0)], True)
+        lbg = np.where(in_use, st.lbg_used, st.lbg_free)
+        ubg = np.where(in_use, np.nan_to_num(st.ubg_used, nan=tau), st.ubg_free)
+        lay = st.layout
+        lbx, ubx = self._bounds(lay, counts)
+        n_used = int(counts.sum())
+        # The constraint functions at this P(Y^k)'s parameters.
+        g_fn, f_fn = st.g, st.f
         self._built = dict(
-            layout=lay, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg),
-            nlp={"x": w, "f": obj, "g": gv}, f=ca.Function("f", [w], [obj]),
-            bases=bases,
-            g=ca.Function("g", [w], [gv]),
-            comp=ca.Function("comp", [w], [ca.vertcat(*comp, *comp_vel) if comp
-                                            else ca.SX.zeros(0)]),
-            comp_vel=ca.Function("comp_vel", [w], [ca.vertcat(*comp_vel) if comp_vel
-                                                    else ca.SX.zeros(0)]),
-            balance=ca.Function("bal", [w], [ca.vertcat(*balance)]),
-            n_cc=len(comp) + len(comp_vel), index=index.copy(), tau=tau)
+            structure=st, layout=lay, params=values, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg,
+            f=lambda w: f_fn(w, values), g=lambda w: g_fn(w, values), bases=bases,
+            n_cc=n_used * (2 + d), index=index.copy(), tau=tau, derive_s=derive_s,
+            comp_used=in_use[st.comp_rows], comp_vel_used=in_use[st.comp_vel_rows])
 
     def _ipopt(self, max_iter: int, time_left: float) -> dict:
         return {"ipopt.print_level": 5 if self.cfg.verbose else 0, "print_time": False,
@@ -327,7 +204,7 @@ class StocsNLP:
                 **self.cfg.ipopt_extra,
                 "ipopt.max_cpu_time": max(float(time_left), 1.0)}
 
-    def _bounds(self, lay: _Layout, index: sip.IndexSet) -> tuple[np.ndarray, np.ndarray]:
+    def _bounds(self, lay: Layout, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         p, N = self.p, self.n_steps
         lo = np.full(lay.size, -np.inf)
         hi = np.full(lay.size, np.inf)
@@ -359,22 +236,22 @@ class StocsNLP:
         lo[lay.pose], hi[lay.pose] = kl.ravel(), kh.ravel()
         lo[lay.mnp], hi[lay.mnp] = 0.0, p.force_max
         for t, sl in enumerate(lay.env):
-            m = index.counts()[t]
-            blo = np.zeros((m, 2 + self.d))
-            bhi = np.full((m, 2 + self.d), p.force_max)
-            bhi[:, -1] = 10.0  # gamma, a sliding speed (m/s)
-            lo[sl], hi[sl] = blo.ravel(), bhi.ravel()
+            bhi = np.zeros(((sl.stop - sl.start) // (2 + self.d), 2 + self.d))
+            bhi[: counts[t]] = p.force_max
+            bhi[: counts[t], -1] = 10.0  # gamma, a sliding speed (m/s)
+            lo[sl], hi[sl] = 0.0, bhi.ravel()
         return lo, hi
 
     # -- solve and measure -------------------------------------------------------------
     def solve(self, w0: np.ndarray, max_iter: int, time_left: float) -> sip.InnerSolution:
         b = self._built
         t0 = time.perf_counter()
-        solver = ca.nlpsol("stocs", "ipopt", b["nlp"], self._ipopt(max_iter, time_left))
-        derive_s = time.perf_counter() - t0
+        solver = b["structure"].solver(self._ipopt(max_iter, time_left))
+        derive_s = b["derive_s"] + time.perf_counter() - t0
         w0c = np.clip(w0, b["lbx"], b["ubx"])
         try:
-            out = solver(x0=w0c, lbx=b["lbx"], ubx=b["ubx"], lbg=b["lbg"], ubg=b["ubg"])
+            out = solver(x0=w0c, p=b["params"], lbx=b["lbx"], ubx=b["ubx"], lbg=b["lbg"],
+                         ubg=b["ubg"])
         except RuntimeError as exc:  # IPOPT evaluation errors come back as exceptions
             return sip.InnerSolution(w0, False, False, 0, f"solver error: {exc}", derive_s)
         st = solver.stats()
@@ -401,8 +278,9 @@ class StocsNLP:
     def _env_forces(self, w: np.ndarray, t: int) -> np.ndarray:
         """(M_t, 3) world contact forces of knot t in the frames the NLP was built with."""
         b = self._built
-        blk = w[b["layout"].env[t]].reshape(-1, 2 + self.d)
-        start = int(sum(b["index"].counts()[:t]))
+        counts = b["index"].counts()
+        blk = w[b["layout"].env[t]].reshape(-1, 2 + self.d)[: counts[t]]
+        start = int(sum(counts[:t]))
         out = np.zeros((len(blk), 3))
         for i in range(len(blk)):
             n0, t1, t2 = b["bases"][start + i]
@@ -434,13 +312,17 @@ class StocsNLP:
 
     def convergence(self, w: np.ndarray, step_norm: float) -> sip.ConvergenceTerms:
         b = self._built
-        comp = np.asarray(b["comp"](w)).ravel()
-        bal = np.asarray(b["balance"](w)).ravel()
+        g = np.asarray(b["g"](w)).ravel()
+        st = b["structure"]
+        comp = np.concatenate([g[st.comp_rows][b["comp_used"]],
+                               g[st.comp_vel_rows][b["comp_vel_used"]]])
+        comp_vel = g[st.comp_vel_rows][b["comp_vel_used"]]
+        bal = g[st.balance_rows]
         pen = np.abs(np.minimum(self.full_geometry_distance(w), 0.0)).sum()
         # The per-pair bound on f_n * phi uses the true SDF, as the checker does.
         fn, dist = self.index_activity(*self.unpack(w), b["index"])
         pair = [np.maximum(f, 0) * np.maximum(d, 0) for f, d in zip(fn, dist, strict=True)]
-        comp_max = max([float(np.abs(np.asarray(b["comp_vel"](w))).max(initial=0.0)),
+        comp_max = max([float(np.abs(comp_vel).max(initial=0.0)),
                         *[float(v.max(initial=0.0)) for v in pair]])
         return sip.ConvergenceTerms(step_norm=step_norm, n_xz=len(w),
                                     comp_gap=float(np.abs(comp).sum()), n_cc=b["n_cc"],
@@ -466,7 +348,7 @@ class StocsNLP:
         rots = quat_to_matrix(poses[:, 3:])
         mnp = w[lay.mnp].reshape(N, K, 1 + d)
         cn = p.contact.normals
-        ct = [_tangent_basis(n, p.planar) for n in cn]
+        ct = [tangent_basis(n, p.planar) for n in cn]
         m_pts = np.einsum("nij,kj->nki", rots, p.contact.points) + poses[:, None, :3]
         m_force = np.zeros((N, K, 3))
         for j in range(K):

@@ -28,6 +28,7 @@ def plan(problem: StocsProblem, cfg: StocsConfig | None = None,
         ``status`` is SUCCESS only if the exchange converged *and* the
         independent checker passed; ``stats`` holds ``outer_iters``,
         ``index_points`` (mean per step over iterations, as Table 4.2),
+        ``structures`` (symbolic NLPs derived, see :mod:`.structure`),
         ``time_s``, ``penetration_m``, ``balance_residual`` and the checker's
         other figures.
     """
@@ -54,9 +55,11 @@ def plan(problem: StocsProblem, cfg: StocsConfig | None = None,
              "index_points": sip.mean_index_points(out.history),
              "time_s": elapsed, "n_points": len(problem.cloud),
              "inner_iterations": int(sum(h.inner_iterations for h in out.history)),
-             # Where the time went: oracle queries, NLP set-up, IPOPT (derive:
-             # the part of it spent creating the solver's derivatives), and the
-             # line search / convergence test with their full-geometry queries.
+             "structures": len(nlp.structures_built),
+             # Where the time went: oracle queries, NLP set-up, IPOPT, and the
+             # line search / convergence test with their full-geometry queries;
+             # derive: deriving each new structure (in set-up) and creating
+             # solvers on it (in the solve).
              **{f"time_{part}_s": float(sum(getattr(h, f"{part}_s") for h in out.history))
                 for part in ("oracle", "setup", "solve", "line_search", "derive")}}
     if out.w is None:

@@ -195,8 +195,10 @@ class CheckTolerances:
     true SDF, per point as STOCS-3D bounds f_n * d (its comp_threshold 1e-4);
     a per-knot mean (condition 2 of section 4.3.2 read literally) let a
     scanned plate carry 0.8 N on points 0.4-0.8 mm off its support;
-    activity_m: beyond this distance a point may carry no normal force (more
-    than ``cone``); the planner sets it to its oracle's d_max;
+    activity_m: beyond this distance a point may carry no normal force above
+    the balance tolerance (a force the balance test could not tell from
+    zero; for activity_m >= 1 cm the per-point bound already implies it);
+    the planner sets it to its oracle's d_max;
     integration: backward-Euler residual between knots (m, rad).
     Start and goal are checked against the problem's own tolerances.
     """
