@@ -15,7 +15,12 @@ perturbation gives other contexts). A reset whose contexts are not in the
 bank raises ``ValueError`` saying which seeds the bank holds and how to
 make one that covers the reset; it does not fall back to planning: a
 silent fallback would hide a mis-configured bank behind seconds of
-planning per reset, which is what a bank is there to avoid.
+planning per reset, which is what a bank is there to avoid. A damaged
+bank (a missing, unreadable or changed file, caught by the manifest's
+checksums when the bank is loaded, data files included) raises
+:class:`~contactbench.datasets.errors.DatasetCorrupt`, a ``ValueError``
+naming the file and the ``contactbench dataset verify`` command to run;
+a damaged named bank is reported, not regenerated over.
 
 Named banks: ``"bank:default"`` is the env's own named bank, and
 ``"bank:<task>-v<N>-<split>-<perturbation>"`` (e.g. ``pivot-v0-train-narrow``)
@@ -38,7 +43,8 @@ from typing import Any
 
 import numpy as np
 
-from contactbench.datasets.reader import Dataset, DatasetError, load
+from contactbench.datasets.errors import DatasetCorrupt, DatasetError
+from contactbench.datasets.reader import Dataset, load
 from contactbench.datasets.schema import canonical_json, context_key, to_jsonable
 from contactbench.envs.nominal import NominalTrajectory, Provenance
 from contactbench.envs.registry import REGISTRY
@@ -112,6 +118,8 @@ def ensure_named_bank(env: Any, name: str, workers: int | None = None) -> Path:
     try:
         load(root)
         return root
+    except DatasetCorrupt:
+        raise  # a damaged bank is the user's to look at, not to be written over
     except DatasetError:
         pass
     n = workers or max(1, min(NAMED_BANK_EPISODES, os.cpu_count() or 1))
@@ -134,7 +142,9 @@ def _load_cached(root: Path) -> Dataset:
     key = (str(root.resolve()), stamp)
     with _LOCK:
         if key not in _LOADED:
-            _LOADED[key] = load(root)
+            ds = load(root)
+            ds.check()  # a bank is small and loaded once: hash its data files too
+            _LOADED[key] = ds
         return _LOADED[key]
 
 
@@ -171,6 +181,8 @@ class BankProvider:
                 root = ensure_named_bank(env, self.source)
             try:
                 ds = _load_cached(root)
+            except DatasetCorrupt:
+                raise  # its message names the file and the verify command
             except DatasetError as exc:
                 raise ValueError(f"nominal='bank:{self.source}': {exc}") from None
             self._check(ds, env)

@@ -2,7 +2,11 @@
 
 Registered in :mod:`contactbench.cli` as ``app.add_typer(dataset_app, name="dataset")``;
 ``python -m contactbench.datasets`` runs it alone. Bad input exits 2 with one
-line; ``verify`` exits 1 when the dataset has problems.
+line; ``verify`` exits 1 when the dataset has problems, listing them, and
+every other command exits 1 with one line naming the damaged file and the
+``verify`` command to run when it meets a damaged dataset
+(:class:`~contactbench.datasets.errors.DatasetCorrupt`). ``info`` hashes
+every file first, so it never summarises a dataset whose data changed.
 """
 
 from __future__ import annotations
@@ -10,13 +14,14 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, NoReturn
 
 import typer
 from rich.console import Console
 from rich.table import Table
 
 from contactbench.console import fail, make_console
+from contactbench.datasets.errors import DatasetCorrupt, DatasetError
 from contactbench.typed import load_value
 
 dataset_app = typer.Typer(help="Nominal banks and rollout datasets (LeRobot v3.0 layout).",
@@ -24,6 +29,9 @@ dataset_app = typer.Typer(help="Nominal banks and rollout datasets (LeRobot v3.0
 console = make_console(120)
 
 
+def fail_dataset(exc: ValueError) -> NoReturn:
+    """One line on stderr: exit 1 for a damaged dataset, 2 for bad input."""
+    fail(str(exc), code=1 if isinstance(exc, DatasetCorrupt) else 2)
 
 
 def parse_env_kwargs(text: str | None) -> dict:
@@ -62,7 +70,6 @@ def generate(
     """Generate a nominal bank (or, with --policy, rollouts): parallel, resumable, deterministic."""
     from contactbench.datasets.generate import GenerateSpec
     from contactbench.datasets.generate import generate as run
-    from contactbench.datasets.reader import DatasetError
 
     try:
         kwargs = parse_env_kwargs(env_kwargs)
@@ -80,11 +87,12 @@ def generate(
                             episodes=episodes, seed=seed, policy=policy, env_kwargs=kwargs)
         res = run(spec, out, workers=workers, executor=executor, ray_address=ray_address,
                   progress=not quiet)
-    except (ValueError, DatasetError) as exc:
-        fail(str(exc))
+    except ValueError as exc:  # DatasetError included
+        fail_dataset(exc)
     c = res.manifest["counts"]
     verb = "already complete" if res.generated == 0 and res.skipped == spec.episodes else (
-        f"generated {res.generated}" + (f", resumed past {res.skipped}" if res.skipped else ""))
+        f"generated {res.generated}" + (f", resumed past {res.skipped}" if res.skipped else "")
+        + (f", {res.repaired} damaged shard(s) generated again" if res.repaired else ""))
     console.print(f"{res.root}: {c['episodes']} episodes, {c['frames']} frames, planner "
                   f"SUCCESS {c['planner_success']}/{c['episodes']} ({verb}; "
                   f"{res.wall_s:.1f} s)", highlight=False)
@@ -97,14 +105,14 @@ def info(
     episodes: Annotated[int, typer.Option(help="Episode rows to list.")] = 20,
 ) -> None:
     """Print the episodes, frames, features and planner success rate of a dataset."""
-    from contactbench.datasets.reader import DatasetError, load
+    from contactbench.datasets.reader import load
     from contactbench.datasets.verify import summary
 
     try:
-        s = summary(path)
         ds = load(path)
+        s = summary(ds)
     except DatasetError as exc:
-        fail(str(exc))
+        fail_dataset(exc)
     if as_json:
         console.print_json(json.dumps(s))
         return
@@ -171,13 +179,12 @@ def export_minari_cmd(
 ) -> None:
     """Write a rollout dataset as a Minari dataset that minari.load_dataset(ID) reads."""
     from contactbench.datasets.minari_export import export_minari
-    from contactbench.datasets.reader import DatasetError
 
     try:
         where = export_minari(path, dataset_id, root=minari_root, overwrite=overwrite)
-    except (DatasetError, ValueError) as exc:
-        fail(str(exc))
+    except ValueError as exc:  # DatasetError included
+        fail_dataset(exc)
     console.print(f"Minari dataset {dataset_id} written to {where}", highlight=False)
 
 
-__all__ = ["dataset_app"]
+__all__ = ["dataset_app", "fail_dataset", "parse_env_kwargs"]

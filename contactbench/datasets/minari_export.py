@@ -18,7 +18,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from contactbench.datasets.reader import DatasetError, load
+from contactbench.datasets.errors import DatasetError
+from contactbench.datasets.reader import load
 
 
 def _require_minari():
@@ -49,6 +50,14 @@ def export_minari(path: str | Path, dataset_id: str, *, root: str | Path | None 
     -------
     Path
         The Minari dataset folder; ``minari.load_dataset(dataset_id)`` reads it.
+
+    Raises
+    ------
+    DatasetCorrupt
+        When a file of the rollout dataset is damaged; every episode is read (and its data
+        file hashed) before an existing Minari dataset is replaced, so nothing is lost.
+    DatasetError
+        When ``path`` is not a rollout dataset, or ``dataset_id`` exists without ``overwrite``.
     """
     minari = _require_minari()
     if root is not None:
@@ -68,11 +77,9 @@ def export_minari(path: str | Path, dataset_id: str, *, root: str | Path | None 
     from minari.storage import get_dataset_path
 
     existing = get_dataset_path(dataset_id)
-    if existing.exists():
-        if not overwrite:
-            raise DatasetError(f"a Minari dataset {dataset_id!r} exists at {existing}; pass "
-                               "--overwrite or another --dataset-id")
-        minari.delete_dataset(dataset_id)
+    if existing.exists() and not overwrite:
+        raise DatasetError(f"a Minari dataset {dataset_id!r} exists at {existing}; pass "
+                           "--overwrite or another --dataset-id")
     obs_keys = [k for k in info.features if k.startswith("observation.")]
     shapes = [info.features[k].shape for k in obs_keys]
     sizes = [int(np.prod(s)) for s in shapes]
@@ -89,6 +96,8 @@ def export_minari(path: str | Path, dataset_id: str, *, root: str | Path | None 
             actions=fr["action"].astype(np.float32), rewards=fr["next.reward"].tolist(),
             # contactbench episodes end only at the time limit: truncated, never terminated.
             terminations=[False] * ep.length, truncations=done.tolist()))
+    if existing.exists():  # only now that every episode has been read
+        minari.delete_dataset(dataset_id)
     with warnings.catch_warnings():
         # Minari nags about unset author / permalink / eval env, which are optional.
         warnings.simplefilter("ignore", UserWarning)

@@ -2,6 +2,17 @@
 
 Frames are read lazily, one parquet row group (one episode) at a time, so
 a bank provider pays only for the episode it draws.
+
+Damage is caught where it is read, with the manifest's SHA-256 checksums:
+:func:`load` checks that every listed file is there and hashes every
+``meta/`` file (all small); a data file is hashed the first time one of
+its episodes is read (once per :class:`Dataset`), so a bit flip that
+leaves a parquet file readable with other values is refused as surely as
+a truncated one. :meth:`Dataset.check` hashes every file at once. Each
+refusal is a :class:`DatasetCorrupt` naming the file and pointing to
+``contactbench dataset verify``. The manifest itself has no checksum: it
+is checked for valid JSON with the expected fields, and an edit that keeps
+it valid shows up only where it contradicts the files.
 """
 
 from __future__ import annotations
@@ -14,8 +25,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 
+from contactbench.datasets.errors import DatasetCorrupt, DatasetError, why
 from contactbench.datasets.record import PlannerRecord
 from contactbench.datasets.schema import (
     CB_EPISODES_PATH,
@@ -28,11 +41,8 @@ from contactbench.datasets.schema import (
     WORK_DIR,
     Feature,
 )
+from contactbench.datasets.writer import READ_ERRORS, sha256_file
 from contactbench.envs.nominal import NominalTrajectory
-
-
-class DatasetError(ValueError):
-    """A path that is not a (finished) contactbench dataset; the message says what to do."""
 
 
 @dataclass(frozen=True)
@@ -159,45 +169,132 @@ class Dataset(Sequence[Episode]):
         manifest = _read_json(root / MANIFEST_PATH, root)
         if manifest.get("format") != FORMAT:
             raise DatasetError(f"{root / MANIFEST_PATH} is not a contactbench manifest")
+        try:
+            checks = manifest["checksums"]
+            if not (isinstance(checks, dict)
+                    and all(isinstance(v, str) for v in checks.values())):
+                raise TypeError("checksums is not a file -> SHA-256 mapping")
+            env = manifest["env"]
+            features = {k: Feature.from_json(k, v) for k, v in manifest["features"].items()}
+            kind, generation, versions = (manifest["kind"], manifest["generation"],
+                                          manifest["versions"])
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise DatasetCorrupt(root, MANIFEST_PATH,
+                                 f"lacks an expected field ({why(exc, root)})") from None
+        self._checksums: dict[str, str] = checks
+        self._checked: set[str] = set()
+        # Every listed file must be there; the small meta/ files are hashed now.
+        for rel in sorted(checks):
+            if not (root / rel).is_file():
+                raise DatasetCorrupt(root, rel, "is missing (listed in the manifest)")
+        for rel in sorted(checks):
+            if not rel.startswith("data/"):
+                self._check_file(rel)
         info = _read_json(root / INFO_PATH, root)
-        env = manifest["env"]
-        self.info = DatasetInfo(
-            root=root, kind=manifest["kind"], env_id=env["id"], env_version=env["version"],
-            split=env["split"], perturbation=env["perturbation"],
-            env_kwargs=dict(env.get("kwargs") or {}), fps=float(info["fps"]),
-            features={k: Feature.from_json(k, v) for k, v in manifest["features"].items()},
-            total_episodes=int(info["total_episodes"]), total_frames=int(info["total_frames"]),
-            generation=manifest["generation"], versions=manifest["versions"],
-            manifest=manifest)
+        try:
+            self.info = DatasetInfo(
+                root=root, kind=kind, env_id=env["id"], env_version=env["version"],
+                split=env["split"], perturbation=env["perturbation"],
+                env_kwargs=dict(env.get("kwargs") or {}), fps=float(info["fps"]),
+                features=features, total_episodes=int(info["total_episodes"]),
+                total_frames=int(info["total_frames"]), generation=generation,
+                versions=versions, manifest=manifest)
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise DatasetCorrupt(root, INFO_PATH, f"lacks an expected field "
+                                 f"({why(exc, root)})") from None
         self._lerobot_info = info
         self._episodes = self._read_episodes()
         self._files: dict[tuple[int, int], pq.ParquetFile] = {}
 
-    def _read_episodes(self) -> list[Episode]:
-        cb = pq.read_table(self.root / CB_EPISODES_PATH).to_pylist()
-        idx = pq.read_table(self.root / EPISODES_PATH.format(chunk_index=0, file_index=0))
-        self._index = {r["episode_index"]: r for r in idx.to_pylist()}
+    def _check_file(self, rel: str) -> None:
+        """Hash ``rel`` against the manifest (once); DatasetCorrupt when it differs."""
+        if rel in self._checked or rel not in self._checksums:
+            return
+        path = self.root / rel
         try:
-            timings = json.loads((self.root / TIMINGS_PATH).read_text())["episodes"]
-        except (OSError, ValueError, KeyError):
-            timings = {}
+            digest = sha256_file(path)
+        except FileNotFoundError:
+            raise DatasetCorrupt(self.root, rel, "is missing (listed in the manifest)") from None
+        except OSError as exc:
+            raise DatasetCorrupt(self.root, rel, f"is unreadable ({why(exc, self.root)})"
+                                 ) from None
+        if digest != self._checksums[rel]:
+            raise DatasetCorrupt(self.root, rel, "does not match its checksum in "
+                                 f"{MANIFEST_PATH} (changed or corrupted)")
+        self._checked.add(rel)
+
+    def check(self) -> None:
+        """Hash every checksummed file now, data files included.
+
+        Raises
+        ------
+        DatasetCorrupt
+            For the first file that is missing or differs from the manifest's checksum.
+        """
+        for rel in sorted(self._checksums):
+            self._check_file(rel)
+
+    def _read_table(self, rel: str) -> pa.Table:
+        self._check_file(rel)
+        try:
+            return pq.read_table(self.root / rel)
+        except FileNotFoundError:
+            raise DatasetCorrupt(self.root, rel, "is missing") from None
+        except READ_ERRORS as exc:
+            raise DatasetCorrupt(self.root, rel, f"is unreadable ({why(exc, self.root)})"
+                                 ) from None
+
+    def _read_episodes(self) -> list[Episode]:
+        ep_rel = EPISODES_PATH.format(chunk_index=0, file_index=0)
+        cb = self._read_table(CB_EPISODES_PATH).to_pylist()
+        idx = self._read_table(ep_rel)
+        try:
+            self._index = {r["episode_index"]: r for r in idx.to_pylist()}
+        except (KeyError, TypeError) as exc:
+            raise DatasetCorrupt(self.root, ep_rel, f"has bad rows ({why(exc, self.root)})"
+                                 ) from None
+        timings = self._read_timings()
         out = []
-        for r in cb:
-            t = timings.get(str(r["episode_index"])) or {}
-            planner = PlannerRecord(
-                r["planner_name"], r["planner_version"], json.loads(r["planner_params"]),
-                r["planner_status"], r["planner_iterations"], json.loads(r["planner_stats"]),
-                t.get("planner_time_s"))
-            out.append(Episode(
-                index=r["episode_index"], seed=r["seed"], kind=r["kind"], length=r["length"],
-                env_id=r["env_id"], env_version=r["env_version"], split=r["split"],
-                perturbation=r["perturbation"], context=json.loads(r["context"]),
-                context_hat=json.loads(r["context_hat"]), context_key=r["context_key"],
-                planner=planner, rng_state=json.loads(r["rng_state"]),
-                outcome=None if r["outcome"] is None else json.loads(r["outcome"]),
-                final_observation=np.asarray(r["final_observation"] or [], np.float32),
-                _dataset=self))
+        try:
+            for r in cb:
+                t = timings.get(str(r["episode_index"])) or {}
+                planner = PlannerRecord(
+                    r["planner_name"], r["planner_version"], json.loads(r["planner_params"]),
+                    r["planner_status"], r["planner_iterations"],
+                    json.loads(r["planner_stats"]), t.get("planner_time_s"))
+                out.append(Episode(
+                    index=r["episode_index"], seed=r["seed"], kind=r["kind"],
+                    length=r["length"], env_id=r["env_id"], env_version=r["env_version"],
+                    split=r["split"], perturbation=r["perturbation"],
+                    context=json.loads(r["context"]),
+                    context_hat=json.loads(r["context_hat"]), context_key=r["context_key"],
+                    planner=planner, rng_state=json.loads(r["rng_state"]),
+                    outcome=None if r["outcome"] is None else json.loads(r["outcome"]),
+                    final_observation=np.asarray(r["final_observation"] or [], np.float32),
+                    _dataset=self))
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise DatasetCorrupt(self.root, CB_EPISODES_PATH,
+                                 f"has bad rows ({why(exc, self.root)})") from None
+        lost = sorted({e.index for e in out} - set(self._index))
+        if lost:
+            raise DatasetCorrupt(self.root, ep_rel, f"has no rows for episodes {lost[:10]}")
         return out
+
+    def _read_timings(self) -> dict[str, Any]:
+        """Episode -> wall times; their values vary between runs and are not checksummed."""
+        path = self.root / TIMINGS_PATH
+        try:
+            doc = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise DatasetCorrupt(self.root, TIMINGS_PATH, "is missing") from None
+        except (OSError, ValueError) as exc:
+            raise DatasetCorrupt(self.root, TIMINGS_PATH, "is not valid JSON "
+                                 f"({why(exc, self.root)})") from None
+        timings = doc.get("episodes", {}) if isinstance(doc, dict) else None
+        if not isinstance(timings, dict):
+            raise DatasetCorrupt(self.root, TIMINGS_PATH,
+                                 "is not a JSON object with an episodes mapping")
+        return {k: v if isinstance(v, dict) else {} for k, v in timings.items()}
 
     def __len__(self) -> int:
         return len(self._episodes)
@@ -223,14 +320,30 @@ class Dataset(Sequence[Episode]):
     def _file(self, chunk: int, file: int) -> pq.ParquetFile:
         key = (chunk, file)
         if key not in self._files:
-            self._files[key] = pq.ParquetFile(
-                self.root / DATA_PATH.format(chunk_index=chunk, file_index=file))
+            rel = DATA_PATH.format(chunk_index=chunk, file_index=file)
+            self._check_file(rel)
+            try:
+                self._files[key] = pq.ParquetFile(self.root / rel)
+            except FileNotFoundError:
+                raise DatasetCorrupt(self.root, rel, "is missing") from None
+            except READ_ERRORS as exc:
+                raise DatasetCorrupt(self.root, rel, f"is unreadable ({why(exc, self.root)})"
+                                     ) from None
         return self._files[key]
 
     def _frames(self, i: int) -> dict[str, np.ndarray]:
         row = self._index[i]
         key = (row["data/chunk_index"], row["data/file_index"])
         pf = self._file(*key)
+        try:
+            return self._read_frames(pf, key, row)
+        except READ_ERRORS as exc:
+            rel = DATA_PATH.format(chunk_index=key[0], file_index=key[1])
+            raise DatasetCorrupt(self.root, rel, f"is unreadable at episode {i} "
+                                 f"({why(exc, self.root)})") from None
+
+    def _read_frames(self, pf: pq.ParquetFile, key: tuple[int, int], row: dict[str, Any]
+                     ) -> dict[str, np.ndarray]:
         file_first = min(r["dataset_from_index"] for r in self._index.values()
                          if (r["data/chunk_index"], r["data/file_index"]) == key)
         start = row["dataset_from_index"] - file_first
@@ -250,17 +363,33 @@ class Dataset(Sequence[Episode]):
 
 
 def _read_json(path: Path, root: Path) -> dict[str, Any]:
+    rel = path.relative_to(root).as_posix()
     if not path.is_file():
         if (root / WORK_DIR).is_dir():
             raise DatasetError(f"{root} is an unfinished generation (no {MANIFEST_PATH} yet); "
                                "rerun the same `contactbench dataset generate` command to "
                                "finish it")
-        raise DatasetError(f"{root} is not a contactbench dataset: {path.relative_to(root)} is "
+        if rel == MANIFEST_PATH and _is_ours(root):
+            raise DatasetCorrupt(root, rel, "is missing (the other dataset files are there)")
+        if rel != MANIFEST_PATH:
+            raise DatasetCorrupt(root, rel, "is missing")
+        raise DatasetError(f"{root} is not a contactbench dataset: {rel} is "
                            "missing (pass a folder written by `contactbench dataset generate`)")
     try:
-        return json.loads(path.read_text())
-    except ValueError as exc:
-        raise DatasetError(f"{path} is not valid JSON: {exc}") from None
+        out = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise DatasetCorrupt(root, rel, f"is not valid JSON ({why(exc, root)})") from None
+    if not isinstance(out, dict):
+        raise DatasetCorrupt(root, rel, f"holds a JSON {type(out).__name__}, not an object")
+    return out
+
+
+def _is_ours(root: Path) -> bool:
+    """Whether ``meta/info.json`` says contactbench wrote the folder (its "contactbench" field)."""
+    try:
+        return "contactbench" in json.loads((root / INFO_PATH).read_text())
+    except (OSError, ValueError, TypeError):
+        return (root / "meta" / "contactbench").is_dir()
 
 
 def load(path: str | Path) -> Dataset:
@@ -268,6 +397,9 @@ def load(path: str | Path) -> Dataset:
 
     Raises
     ------
+    DatasetCorrupt
+        When a file of the dataset is missing, unreadable or differs from its checksum
+        (see the module docstring for what is checked when).
     DatasetError
         When ``path`` is not a finished contactbench dataset (the message says what to pass).
     """
@@ -278,4 +410,4 @@ def load(path: str | Path) -> Dataset:
     return Dataset(root)
 
 
-__all__ = ["Dataset", "DatasetError", "DatasetInfo", "Episode", "load"]
+__all__ = ["Dataset", "DatasetCorrupt", "DatasetError", "DatasetInfo", "Episode", "load"]

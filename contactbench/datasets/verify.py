@@ -5,7 +5,10 @@ sound): the manifest and the LeRobot files are present, every checksum
 matches, no unlisted file sits in ``meta/`` or ``data/``, ``info.json``'s
 features are the manifest's, every data file has the expected arrow
 schema, episodes 0..N-1 are all there, each once, with contiguous frame
-ranges whose row counts match, and the totals agree.
+ranges whose row counts match, the totals agree, and the (unchecksummed)
+timings file is a JSON object. It never raises on a damaged file: a file
+that cannot be read is one more problem, named by its path relative to
+the dataset folder.
 """
 
 from __future__ import annotations
@@ -17,7 +20,8 @@ from typing import Any
 
 import pyarrow.parquet as pq
 
-from contactbench.datasets.reader import load
+from contactbench.datasets.errors import why
+from contactbench.datasets.reader import Dataset, load
 from contactbench.datasets.schema import (
     AUTO_FEATURES,
     CB_EPISODE_SCHEMA,
@@ -28,18 +32,19 @@ from contactbench.datasets.schema import (
     FORMAT,
     INFO_PATH,
     MANIFEST_PATH,
+    TIMINGS_PATH,
     UNCHECKED,
     WORK_DIR,
     Feature,
     frame_schema,
 )
-from contactbench.datasets.writer import dataset_files, sha256_file
+from contactbench.datasets.writer import READ_ERRORS, dataset_files, sha256_file
 
 
 def verify(path: str | Path) -> list[str]:
     """Problems found in the dataset at ``path`` (an empty list: it verifies).
 
-    Each problem is one line naming the file and what is wrong.
+    Each problem is one line naming the file (relative to ``path``) and what is wrong.
     """
     root = Path(path)
     if not root.is_dir():
@@ -49,55 +54,122 @@ def verify(path: str | Path) -> list[str]:
                 "`contactbench dataset generate` command"]
     try:
         manifest = json.loads((root / MANIFEST_PATH).read_text())
-    except OSError:
+    except FileNotFoundError:
         return [f"{MANIFEST_PATH} is missing: not a contactbench dataset, or unfinished"]
-    except ValueError as exc:
-        return [f"{MANIFEST_PATH} is not valid JSON: {exc}"]
+    except (OSError, ValueError) as exc:
+        return [f"{MANIFEST_PATH} is not valid JSON ({why(exc, root)})"]
+    if not isinstance(manifest, dict):
+        return [f"{MANIFEST_PATH}: holds a JSON {type(manifest).__name__}, not an object"]
     if manifest.get("format") != FORMAT:
         return [f"{MANIFEST_PATH}: format is {manifest.get('format')!r}, not {FORMAT!r}"]
     problems: list[str] = []
-    # 1. checksums and the file list
-    listed: dict[str, str] = manifest.get("checksums", {})
+    _checksums(root, manifest, problems)
+    _timings(root, problems)
+    try:
+        features = tuple(Feature.from_json(k, v) for k, v in manifest["features"].items())
+        counts = dict(manifest.get("counts", {}))
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        return [*problems, f"{MANIFEST_PATH}: bad feature list or counts ({why(exc, root)})"]
+    for check in (_info, _episodes_and_data, _cb_episodes):
+        try:
+            check(root, features, counts, problems)
+        except _Stop:
+            break
+    return problems
+
+
+class _Stop(Exception):
+    """The file a later check needs is unreadable (already a problem): stop there."""
+
+
+def _unreadable(problems: list[str], rel: str, exc: BaseException, root: Path) -> None:
+    """Add that ``rel`` cannot be read, unless it is missing and already said to be."""
+    if isinstance(exc, FileNotFoundError):
+        if not any(p.startswith(f"{rel}: missing") for p in problems):
+            problems.append(f"{rel}: missing")
+        return
+    problems.append(f"{rel}: unreadable ({why(exc, root)})")
+
+
+def _checksums(root: Path, manifest: dict[str, Any], problems: list[str]) -> None:
+    """1. checksums and the file list."""
+    listed = manifest.get("checksums")
+    if not isinstance(listed, dict):
+        problems.append(f"{MANIFEST_PATH}: no checksums mapping")
+        listed = {}
     present = set(dataset_files(root)) - {MANIFEST_PATH, *UNCHECKED}
     for rel in sorted(set(listed) - present):
         problems.append(f"{rel}: missing (listed in the manifest)")
     for rel in sorted(present - set(listed)):
         problems.append(f"{rel}: not listed in the manifest (a stray or renamed file)")
     for rel in sorted(set(listed) & present):
-        if sha256_file(root / rel) != listed[rel]:
+        try:
+            ok = sha256_file(root / rel) == listed[rel]
+        except OSError as exc:
+            problems.append(f"{rel}: unreadable ({why(exc, root)})")
+            continue
+        if not ok:
             problems.append(f"{rel}: checksum mismatch (the file was changed or corrupted)")
-    # 2. info.json against the manifest
+
+
+def _timings(root: Path, problems: list[str]) -> None:
+    """Wall times vary between runs, so only their shape is checked."""
+    try:
+        doc = json.loads((root / TIMINGS_PATH).read_text())
+    except FileNotFoundError:
+        problems.append(f"{TIMINGS_PATH}: missing")
+        return
+    except (OSError, ValueError) as exc:
+        problems.append(f"{TIMINGS_PATH}: not valid JSON ({why(exc, root)})")
+        return
+    if not isinstance(doc, dict) or not isinstance(doc.get("episodes", {}), dict):
+        problems.append(f"{TIMINGS_PATH}: not a JSON object with an episodes mapping")
+
+
+def _info(root: Path, features: tuple[Feature, ...], counts: dict[str, Any],
+          problems: list[str]) -> None:
+    """2. info.json against the manifest."""
     try:
         info = json.loads((root / INFO_PATH).read_text())
+        if not isinstance(info, dict):
+            raise ValueError(f"a JSON {type(info).__name__}, not an object")
     except (OSError, ValueError) as exc:
-        return [*problems, f"{INFO_PATH}: unreadable ({exc})"]
-    try:
-        features = tuple(Feature.from_json(k, v) for k, v in manifest["features"].items())
-    except (KeyError, TypeError, ValueError) as exc:
-        return [*problems, f"{MANIFEST_PATH}: bad feature list ({exc})"]
+        _unreadable(problems, INFO_PATH, exc, root)
+        raise _Stop from None
     if info.get("codebase_version") != CODEBASE_VERSION:
         problems.append(f"{INFO_PATH}: codebase_version {info.get('codebase_version')!r}, "
                         f"expected {CODEBASE_VERSION!r}")
     want = {f.name: f.lerobot() for f in (*features, *AUTO_FEATURES)}
     if info.get("features") != want:
-        have = info.get("features") or {}
+        have = info.get("features")
+        have = have if isinstance(have, dict) else {}
         diff = sorted(set(have) ^ set(want)) or sorted(k for k in want if have.get(k) != want[k])
         problems.append(f"{INFO_PATH}: features differ from the manifest's ({diff[:5]})")
-    counts = manifest.get("counts", {})
     for key, name in (("total_episodes", "episodes"), ("total_frames", "frames")):
         if info.get(key) != counts.get(name):
             problems.append(f"{INFO_PATH}: {key} {info.get(key)} but the manifest counts "
                             f"{counts.get(name)}")
-    # 3. episodes index and data files
+
+
+def _episodes_and_data(root: Path, features: tuple[Feature, ...], counts: dict[str, Any],
+                       problems: list[str]) -> None:
+    """3. episodes index and data files."""
+    ep_rel = EPISODES_PATH.format(chunk_index=0, file_index=0)
     try:
-        eps = pq.read_table(root / EPISODES_PATH.format(chunk_index=0, file_index=0)).to_pylist()
-    except (OSError, ValueError) as exc:
-        return [*problems, f"episodes index unreadable: {exc}"]
-    n = counts.get("episodes")
+        eps = pq.read_table(root / ep_rel).to_pylist()
+        for r in eps:  # the fields used below, with their types
+            for k in ("episode_index", "length", "data/chunk_index", "data/file_index",
+                      "dataset_from_index", "dataset_to_index"):
+                if not isinstance(r[k], int):
+                    raise TypeError(f"{k} is {r[k]!r}, not an integer")
+    except READ_ERRORS as exc:
+        _unreadable(problems, ep_rel, exc, root)
+        raise _Stop from None
+    n = counts.get("episodes") if isinstance(counts.get("episodes"), int) else 0
     seen = Counter(r["episode_index"] for r in eps)
-    missing = sorted(set(range(n or 0)) - set(seen))
+    missing = sorted(set(range(n)) - set(seen))
     if missing:
-        problems.append(f"episodes {missing[:10]} missing of 0..{(n or 0) - 1} "
+        problems.append(f"episodes {missing[:10]} missing of 0..{n - 1} "
                         f"(meta/episodes has {len(eps)} rows)")
     dup = sorted(k for k, c in seen.items() if c > 1)
     if dup:
@@ -109,8 +181,8 @@ def verify(path: str | Path) -> list[str]:
         try:
             table = pq.read_table(root / rel, columns=["episode_index", "index"])
             schema = pq.read_schema(root / rel)
-        except (OSError, ValueError) as exc:
-            problems.append(f"{rel}: unreadable ({exc})")
+        except READ_ERRORS as exc:
+            _unreadable(problems, rel, exc, root)
             continue
         if not schema.remove_metadata().equals(expected):
             bad = [f.name for f in expected if f.name not in schema.names
@@ -135,21 +207,37 @@ def verify(path: str | Path) -> list[str]:
     if total_rows != counts.get("frames"):
         problems.append(f"data files hold {total_rows} frames, the manifest counts "
                         f"{counts.get('frames')}")
-    # 4. contactbench's per-episode metadata
+
+
+def _cb_episodes(root: Path, features: tuple[Feature, ...], counts: dict[str, Any],
+                 problems: list[str]) -> None:
+    """4. contactbench's per-episode metadata."""
+    n = counts.get("episodes") if isinstance(counts.get("episodes"), int) else 0
     try:
         cb = pq.read_table(root / CB_EPISODES_PATH)
-    except (OSError, ValueError) as exc:
-        return [*problems, f"{CB_EPISODES_PATH}: unreadable ({exc})"]
+    except READ_ERRORS as exc:
+        _unreadable(problems, CB_EPISODES_PATH, exc, root)
+        return
     if not cb.schema.remove_metadata().equals(CB_EPISODE_SCHEMA):
         problems.append(f"{CB_EPISODES_PATH}: schema differs from contactbench's")
-    elif sorted(cb.column("episode_index").to_pylist()) != list(range(n or 0)):
-        problems.append(f"{CB_EPISODES_PATH}: episode indices are not 0..{(n or 0) - 1}")
-    return problems
+    elif sorted(cb.column("episode_index").to_pylist(), key=str) != list(range(n)):
+        problems.append(f"{CB_EPISODES_PATH}: episode indices are not 0..{n - 1}")
 
 
-def summary(path: str | Path) -> dict[str, Any]:
-    """What ``contactbench dataset info`` prints: counts, features, planner outcomes."""
-    ds = load(path)
+def summary(path: str | Path | Dataset) -> dict[str, Any]:
+    """What ``contactbench dataset info`` prints: counts, features, planner outcomes.
+
+    Every file is hashed first, so a damaged dataset is refused rather than summarised.
+
+    Raises
+    ------
+    DatasetCorrupt
+        When a file is missing, unreadable or differs from its checksum.
+    DatasetError
+        When ``path`` is not a finished contactbench dataset.
+    """
+    ds = path if isinstance(path, Dataset) else load(path)
+    ds.check()
     i = ds.info
     statuses = Counter(e.planner.status for e in ds)
     times = [e.planner.time_s for e in ds if e.planner.time_s is not None]

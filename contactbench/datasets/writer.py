@@ -24,6 +24,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from contactbench.datasets.errors import DatasetError, why
 from contactbench.datasets.record import EpisodeRecord
 from contactbench.datasets.schema import (
     AUTO_FEATURES,
@@ -54,6 +55,9 @@ META_KEY = b"contactbench.episode"
 FINAL_OBS_KEY = b"contactbench.final_observation"
 FEATURES_KEY = b"contactbench.features"
 QUANTILES = (0.01, 0.10, 0.50, 0.90, 0.99)
+# What json and pyarrow raise for a damaged file (ArrowInvalid is a ValueError; a mangled
+# encoding can give ArrowNotImplementedError, which is neither).
+READ_ERRORS = (OSError, ValueError, TypeError, KeyError, IndexError, pa.ArrowException)
 
 
 @dataclass(frozen=True)
@@ -134,6 +138,45 @@ def shard_path(root: Path, index: int) -> Path:
 
 def timing_path(root: Path, index: int) -> Path:
     return root / WORK_DIR / "shards" / f"episode-{index:06d}.timing.json"
+
+
+def digest_path(root: Path, index: int) -> Path:
+    """The shard's SHA-256 (hex), written before the shard so that a resume can check it."""
+    return root / WORK_DIR / "shards" / f"episode-{index:06d}.sha256"
+
+
+def write_shard(root: Path, index: int, data: bytes) -> None:
+    """Write shard ``index``: its digest first, then the bytes (both atomically)."""
+    atomic_write_bytes(digest_path(root, index), hashlib.sha256(data).hexdigest().encode())
+    atomic_write_bytes(shard_path(root, index), data)
+
+
+def shard_problem(root: Path, index: int) -> str | None:
+    """Why shard ``index`` cannot be used as it is (None when it can).
+
+    A shard with a digest must match it; one without must read back
+    whole, with as many rows as its length.
+    """
+    path = shard_path(root, index)
+    if not path.is_file():
+        return "missing"
+    try:
+        want = digest_path(root, index).read_text().strip()
+    except OSError:
+        want = None
+    if want is not None:
+        try:
+            return None if sha256_file(path) == want else "does not match its digest"
+        except OSError as exc:
+            return f"unreadable ({why(exc, root)})"
+    try:
+        table, meta, _ = read_shard(path)
+        shard_header(path)
+    except READ_ERRORS as exc:
+        return f"unreadable ({why(exc, root)})"
+    if meta.get("length") != table.num_rows:
+        return f"has {table.num_rows} rows but length {meta.get('length')}"
+    return None
 
 
 def shard_bytes(record: EpisodeRecord, features: Sequence[Feature], fps: float) -> bytes:
@@ -224,10 +267,19 @@ def finalize(root: Path, header: DatasetHeader, episodes: int) -> dict[str, Any]
     index = 0
     try:
         for i, path in enumerate(shards):
-            table, meta, final = read_shard(path)
+            try:
+                table, meta, final = read_shard(path)
+            except READ_ERRORS as exc:
+                raise DatasetError(
+                    f"{root}: shard {path.relative_to(root).as_posix()} is unreadable "
+                    f"({why(exc, root)}); rerun the same `contactbench dataset generate` "
+                    "command, which generates damaged shards again") from None
             if meta.get("length") != table.num_rows:
-                raise RuntimeError(f"shard {path} is inconsistent: {table.num_rows} rows, "
-                                   f"length {meta.get('length')}")
+                raise DatasetError(
+                    f"{root}: shard {path.relative_to(root).as_posix()} is inconsistent "
+                    f"({table.num_rows} rows, length {meta.get('length')}); rerun the same "
+                    "`contactbench dataset generate` command, which generates damaged shards "
+                    "again")
             if placement[i] != current:
                 if writer is not None:
                     writer.close()
@@ -343,6 +395,7 @@ def checksums(root: Path) -> dict[str, str]:
     return {rel: sha256_file(root / rel) for rel in dataset_files(root) if rel not in skip}
 
 
-__all__ = ["DatasetHeader", "atomic_write_bytes", "atomic_write_json", "checksums",
-           "dataset_files", "finalize", "parquet_bytes", "read_shard", "sha256_file",
-           "shard_bytes", "shard_header", "shard_path", "timing_path"]
+__all__ = ["READ_ERRORS", "DatasetHeader", "atomic_write_bytes", "atomic_write_json", "checksums",
+           "dataset_files", "digest_path", "finalize", "parquet_bytes", "read_shard",
+           "sha256_file", "shard_bytes", "shard_header", "shard_path", "shard_problem",
+           "timing_path", "write_shard"]

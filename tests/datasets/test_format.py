@@ -53,17 +53,25 @@ def _record(i: int) -> EpisodeRecord:
 
 
 def _write(root: Path, n: int = 3) -> list[EpisodeRecord]:
+    recs = _shards(root, n)
+    finalize(root, _header(n), n)
+    return recs
+
+
+def _shards(root: Path, n: int) -> list[EpisodeRecord]:
     recs = [_record(i) for i in range(n)]
     for i, r in enumerate(recs):
         atomic_write_bytes(shard_path(root, i), shard_bytes(r, FEATURES, 50.0))
         (shard_path(root, i).with_suffix(".timing.json")).write_text(json.dumps(r.timings))
-    header = DatasetHeader("nominal", {"id": "contactbench/Insert-v0", "version": 0,
-                                       "split": "train", "perturbation": "narrow",
-                                       "kwargs": {}},
-                           {"spec": {"episodes": n}, "policy": None}, 50.0, FEATURES,
-                           "contactbench/Insert-v0 nominal", {"numpy": np.__version__})
-    finalize(root, header, n)
     return recs
+
+
+def _header(n: int) -> DatasetHeader:
+    return DatasetHeader("nominal", {"id": "contactbench/Insert-v0", "version": 0,
+                                     "split": "train", "perturbation": "narrow",
+                                     "kwargs": {}},
+                         {"spec": {"episodes": n}, "policy": None}, 50.0, FEATURES,
+                         "contactbench/Insert-v0 nominal", {"numpy": np.__version__})
 
 
 @pytest.fixture(scope="module")
@@ -166,6 +174,16 @@ def test_verify_catches_missing_file_and_stray_file(copy) -> None:
     problems = verify(copy)
     assert any("meta/stats.json: missing" in p for p in problems), problems
     assert any("file-001.parquet: not listed" in p for p in problems), problems
+
+
+def test_finalize_refuses_an_unreadable_shard(tmp_path) -> None:
+    _shards(tmp_path, 2)
+    path = shard_path(tmp_path, 1)
+    path.write_bytes(path.read_bytes()[:100])
+    with pytest.raises(DatasetError, match=r"episode-000001\.parquet is unreadable .*rerun the "
+                                           "same `contactbench dataset generate`"):
+        finalize(tmp_path, _header(2), 2)
+    assert not (tmp_path / MANIFEST_PATH).exists() and path.is_file()
 
 
 def test_timings_are_not_checksummed(copy) -> None:

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -14,13 +16,18 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
-from contactbench.datasets import load
+from contactbench.datasets import DatasetCorrupt, load
 from contactbench.datasets.cli import dataset_app
 from contactbench.datasets.generate import GenerateSpec, generate
-from contactbench.datasets.schema import MANIFEST_PATH, WORK_DIR
+from contactbench.datasets.schema import DATA_PATH, MANIFEST_PATH, WORK_DIR
 from contactbench.datasets.verify import verify
-from contactbench.datasets.writer import checksums
+from contactbench.datasets.writer import checksums, dataset_files, digest_path, shard_path
 from contactbench.evaluation import episode_seeds
+
+from .faults import flip, truncate
+
+# The module (the package's ``generate`` attribute is the function).
+generate_module = importlib.import_module("contactbench.datasets.generate")
 
 ENV = "contactbench/Insert-v0"
 KWARGS = {"geometries": ["rect_12"]}
@@ -106,6 +113,70 @@ def test_kill_and_resume(reference, tmp_path) -> None:
     ds = load(out)
     assert [e.index for e in ds] == list(range(N)) and ds.seeds == episode_seeds(0, N)
     assert _fingerprint(out) == _fingerprint(reference)
+
+
+class _Stop(Exception):
+    """Raised in place of finalize: a run killed after its last shard."""
+
+
+@pytest.fixture(scope="module")
+def unfinished(tmp_path_factory) -> Path:
+    """Every shard of SPEC written, not finalized (tests resume copies of it)."""
+    root = tmp_path_factory.mktemp("unfinished") / "bank"
+
+    def stop(*args, **kwargs):
+        raise _Stop
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(generate_module, "finalize", stop)
+        with pytest.raises(_Stop):
+            generate(SPEC, root, workers=1, progress=False)
+    assert len(list((root / WORK_DIR / "shards").glob("episode-*.parquet"))) == N
+    return root
+
+
+@pytest.mark.parametrize("fault", ["truncate", "flip", "truncate-without-digest"])
+def test_resume_generates_a_damaged_shard_again(reference, unfinished, tmp_path, monkeypatch,
+                                                fault) -> None:
+    out = tmp_path / "bank"
+    shutil.copytree(unfinished, out)
+    good = shard_path(out, 1).read_bytes()
+    (flip if fault == "flip" else truncate)(shard_path(out, 1))
+    if fault == "truncate-without-digest":  # the read-back check, not the digest, must see it
+        digest_path(out, 1).unlink()
+    packed = {}
+    real = generate_module.finalize
+
+    def spy(root, header, episodes):
+        packed.update({i: shard_path(root, i).read_bytes() for i in range(episodes)})
+        return real(root, header, episodes)
+
+    monkeypatch.setattr(generate_module, "finalize", spy)
+    res = CliRunner().invoke(dataset_app, ["generate", "--env", ENV, "--episodes", str(N),
+                                           "--env-kwargs", json.dumps(KWARGS), "--quiet",
+                                           "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert f"generated 1, resumed past {N - 1}, 1 damaged shard(s) generated again" in \
+        res.output
+    assert packed[1] == good, "same seed, same shard bytes"
+    assert verify(out) == []
+    assert _fingerprint(out) == _fingerprint(reference)
+
+
+def test_rerun_over_a_damaged_finished_dataset_reports_it(reference, tmp_path) -> None:
+    out = tmp_path / "bank"
+    shutil.copytree(reference, out)
+    data = DATA_PATH.format(chunk_index=0, file_index=0)
+    flip(out / data)
+    before = {rel: (out / rel).read_bytes() for rel in dataset_files(out)}
+    with pytest.raises(DatasetCorrupt, match=f"{data} does not match its checksum"):
+        generate(SPEC, out, workers=1, progress=False)
+    assert {rel: (out / rel).read_bytes() for rel in dataset_files(out)} == before
+    res = CliRunner().invoke(dataset_app, ["generate", "--env", ENV, "--episodes", str(N),
+                                           "--env-kwargs", json.dumps(KWARGS), "--out",
+                                           str(out)])
+    assert res.exit_code == 1 and "contactbench dataset verify" in res.output
+    assert "Traceback" not in res.output
 
 
 def test_other_settings_in_the_same_folder_are_refused(reference) -> None:
