@@ -384,7 +384,8 @@ app.add_typer(reproduce_app, name="reproduce")
 _TasksFile = Annotated[Path | None, typer.Option(
     "--tasks-file", help="Tasks YAML (default: the shipped STOCS tasks).")]
 _TaskNames = Annotated[str | None, typer.Option(
-    "--tasks", help="Comma-separated task names, or 4.1 / 4.2 for a table (default: all).")]
+    "--tasks", help="Comma-separated task names, 4.1 / 4.2 for a table, or user for the tasks "
+                    "of no table (default: all).")]
 _TimeLimit = Annotated[float, typer.Option("--time-limit", min=1.0,
                                            help="Planner seconds per task.")]
 _AssetsDir = Annotated[Path | None, typer.Option(
@@ -407,38 +408,105 @@ def _stocs_tasks(tasks_file: Path | None, names: str | None, assets_dir: Path | 
         fail(str(exc))
 
 
+# Exit codes of the reproduce stocs commands (documented in their help and README.md).
+EXIT_TASK_FAILED = 3  # the batch ran, but a task could not be built or planned
+EXIT_INTERRUPTED = 130  # Ctrl-C: the rows done so far were written
+
+
 def _run_with_progress(tasks, oracles: list[str], time_limit: float, assets_dir: Path | None,
-                       plot: Path | None) -> list[dict]:
+                       plot: Path | None, robustness: int = 0,
+                       save=None) -> tuple[list[dict], bool]:
+    """Every task x oracle (x copy) under one progress bar: (rows, interrupted).
+
+    One row per task and oracle, in that order, whatever happens: on Ctrl-C
+    the tasks not finished get ``INTERRUPTED`` rows. ``save(rows)`` is called
+    after each finished task, so a ``--json`` file is always current.
+    """
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from contactbench.reproduce import stocs
 
-    rows: list[dict] = []
+    done: dict[tuple[str, str], dict] = {}
+    copies = 1 + robustness
+
+    def ordered(final: bool) -> list[dict]:
+        out = []
+        for o in oracles:
+            for t in tasks:
+                row = done.get((o, t.name))
+                if row is None and final:
+                    row = stocs.failed_row(t, o, stocs.INTERRUPTED,
+                                           "interrupted (Ctrl-C) before this task finished")
+                if row is not None:
+                    out.append(row)
+        return out
+
     cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
             TimeElapsedColumn())
+    interrupted = False
     with Progress(*cols, console=console, transient=True) as progress:
-        bar = progress.add_task("STOCS", total=len(tasks) * len(oracles))
-        for oracle in oracles:
-            def step(task, row, oracle=oracle) -> None:
-                if row is None:
-                    progress.update(bar, description=f"{task.name} ({oracle})")
-                else:
+        bar = progress.add_task("STOCS", total=len(tasks) * len(oracles) * copies)
+        try:
+            for oracle in oracles:
+                solves: dict[str, int] = {}
+
+                def step(task, row, oracle=oracle, solves=solves) -> None:
+                    if row is None:
+                        progress.update(bar, description=f"{task.name} ({oracle})")
+                        return
+                    # A task that could not be built had no solves: its copies count as done.
+                    progress.advance(bar, copies - solves.pop(task.name, 0))
+                    done[(oracle, task.name)] = row
+                    if save is not None:
+                        save(ordered(final=False))
+
+                def on_solve(task, copy, oracle=oracle, solves=solves) -> None:
+                    solves[task.name] = solves.get(task.name, 0) + 1
                     progress.advance(bar)
+                    if copy < robustness:
+                        progress.update(bar, description=f"{task.name} ({oracle}) copy "
+                                        f"{copy + 1}/{robustness}")
 
-            try:
-                rows += stocs.run_tasks(tasks, oracle=oracle, time_limit=time_limit,
-                                        assets_dir=assets_dir, progress=step, plot_dir=plot)
-            except ValueError as exc:
-                progress.stop()
-                fail(str(exc))
-    return rows
+                stocs.run_tasks(tasks, oracle=oracle, time_limit=time_limit,
+                                assets_dir=assets_dir, progress=step, plot_dir=plot,
+                                robustness=robustness, on_solve=on_solve)
+        except KeyboardInterrupt:
+            interrupted = True
+        except ValueError as exc:  # bad arguments, refused before any task ran
+            progress.stop()
+            fail(str(exc))
+    return ordered(final=True), interrupted
 
 
-def _write_json(path: Path | None, payload) -> None:
+def _write_json(path: Path | None, payload, quiet: bool = False) -> None:
+    """Write ``payload`` to ``path`` (if given) whole: a reader never sees half a file."""
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(payload, indent=2))
-        console.print(f"wrote {path}")
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(json.dumps(payload, indent=2))
+        tmp.replace(path)
+        if not quiet:
+            console.print(f"wrote {path}")
+
+
+def _print_failures(rows: list[dict]) -> None:
+    from rich.markup import escape
+
+    from contactbench.reproduce import stocs
+
+    for note in stocs.failure_notes(rows):
+        console.print(f"[red]not planned:[/red] {escape(note)}", highlight=False)
+
+
+def _stocs_exit(rows: list[dict], interrupted: bool) -> None:
+    """Exit 130 if interrupted, 3 if a task gave no plan (GEOMETRY_ERROR / ERROR), else 0."""
+    from contactbench.reproduce import stocs
+
+    if interrupted:
+        console.print("interrupted: the rows of the tasks done so far were kept")
+        raise typer.Exit(EXIT_INTERRUPTED)
+    if any(r["status"] in (stocs.GEOMETRY_ERROR, stocs.ERROR) for r in rows):
+        raise typer.Exit(EXIT_TASK_FAILED)
 
 
 @reproduce_app.command("stocs")
@@ -458,8 +526,19 @@ def reproduce_stocs(
     proximal_weight: Annotated[float | None, typer.Option(
         min=0.0, help="Proximal-term weight for every task (default: each task's own).")]
     = None,
+    robustness: Annotated[int, typer.Option(
+        min=0, help="Also solve K perturbed copies of each task (positions moved 1e-9 m, "
+                    "cloud reordered, another MUMPS ordering) and report the fraction "
+                    "solved.")] = 0,
 ) -> None:
-    """Thesis Tables 4.1 / 4.2: STOCS on every task, beside the thesis' figures."""
+    """Thesis Tables 4.1 / 4.2: STOCS on every task, beside the thesis' figures.
+
+    User tasks (no table in the tasks file) are shown in a table of their own.
+    Exit status: 0 when every task was planned (whatever the planner's
+    status); 3 when the batch ran but a task could not be built
+    (GEOMETRY_ERROR) or raised (ERROR); 2 on bad input, before any work; 130
+    on Ctrl-C. --json is written in every case, one row per task.
+    """
     import dataclasses
 
     from contactbench.planners.sip import OracleConfig
@@ -477,12 +556,18 @@ def reproduce_stocs(
     overrides = {k: v for k, v in (("mu_strategy", mu_strategy),
                                    ("proximal_weight", proximal_weight)) if v is not None}
     selected = [dataclasses.replace(t, **overrides) for t in selected]
-    rows = _run_with_progress(selected, [oracle], time_limit, assets_dir, plot)
-    console.print(stocs.results_table(rows, f"STOCS ({oracle}), thesis Tables 4.1 / 4.2: "
-                                            "ours (thesis)"))
+    rows, interrupted = _run_with_progress(
+        selected, [oracle], time_limit, assets_dir, plot, robustness,
+        save=lambda done: _write_json(json_path, done, quiet=True))
+    for table in stocs.results_tables(
+            rows, f"STOCS ({oracle}), thesis Tables 4.1 / 4.2: ours (thesis)",
+            f"STOCS ({oracle}), user tasks"):
+        console.print(table)
+    _print_failures(rows)
     _write_json(json_path, rows)
     if plot is not None:
-        console.print(f"wrote {len(rows)} figures to {plot}")
+        console.print(f"wrote {sum(r['plot'] is not None for r in rows)} figures to {plot}")
+    _stocs_exit(rows, interrupted)
 
 
 @reproduce_app.command("stocs-oracles")
@@ -494,19 +579,30 @@ def reproduce_stocs_oracles(
     json_path: _JsonOut = None,
     plot: _PlotDir = None,
 ) -> None:
-    """Thesis Figs. 4.7 / 4.8: success and index points of the five oracles."""
+    """Thesis Figs. 4.7 / 4.8: success and index points of the five oracles.
+
+    Exit status as for ``reproduce stocs``: 0, 3 (a task could not be built
+    or raised), 2 (bad input) or 130 (Ctrl-C); --json is written in every case.
+    """
     from contactbench.reproduce import stocs
 
+    def payload(rows: list[dict]) -> dict:
+        return {"summary": stocs.summarise_oracles(rows), "rows": rows}
+
     selected = _stocs_tasks(tasks_file, tasks, assets_dir)
-    rows = _run_with_progress(selected, list(stocs.ORACLES), time_limit, assets_dir, None)
+    rows, interrupted = _run_with_progress(
+        selected, list(stocs.ORACLES), time_limit, assets_dir, None,
+        save=lambda done: _write_json(json_path, payload(done), quiet=True))
     summary = stocs.summarise_oracles(rows)
     console.print(stocs.oracle_matrix_table(rows))
     console.print(stocs.oracle_summary_table(summary))
-    _write_json(json_path, {"summary": summary, "rows": rows})
+    _print_failures(rows)
+    _write_json(json_path, payload(rows))
     if plot is not None:
         from contactbench.reproduce.stocs.plot import plot_oracles
 
         console.print(f"wrote {plot_oracles(summary, plot / 'stocs_oracles.png')}")
+    _stocs_exit(rows, interrupted)
 
 
 @reproduce_app.command("pcip")

@@ -92,13 +92,21 @@ def test_table_41_settings_follow_the_thesis(tasks):
 
 def test_every_task_works_without_the_assets_and_says_how_it_differs(tasks):
     for t in tasks.values():
+        scans = [spec.mesh.needs_assets_dir for spec in (t.object, t.environment)]
         for spec in (t.object, t.environment):
             if spec.mesh.needs_assets_dir:
                 assert spec.fallback is not None, t.name
                 assert not spec.fallback.needs_assets_dir
         obj, env, stand_in = t.meshes_used(None)
-        assert stand_in and not obj.needs_assets_dir and not env.needs_assets_dir
+        assert not obj.needs_assets_dir and not env.needs_assets_dir
+        # A stand-in is a fallback for a scan; a mesh the file names itself is not one.
+        assert stand_in == any(scans), t.name
+        # Without the scans no thesis row runs on the thesis' meshes (the table's *).
+        assert t.thesis_geometry(None) is False, t.name
         assert len(t.stand_in) > 40, f"{t.name}: say how the stand-in differs"
+    assert [n for n, t in tasks.items() if not t.uses_stand_in(None)] == [
+        "uneven_dented_push", "tilted_hole_peg_insert", "curve1_bean_slide", "curve2_bean_slide",
+        "sofa_pillow", "shelf_basket_push", "plate_plate_slide"]
 
 
 @pytest.mark.skipif(FACTS is None or not FACTS.is_file(),
@@ -197,7 +205,7 @@ def test_an_unknown_field_in_the_shipped_file_lists_the_allowed_ones(tmp_path):
      "qw] with a non-zero quaternion"),
     ("knots", 1.5, "field 'knots': expected an integer >= 2; got 1.5"),
     ("table", "4.3", "field 'table': expected one of '4.1', '4.2'; got '4.3'"),
-    ("table", 4.2, "field 'table': expected one of '4.1', '4.2'; got 4.2"),
+    ("table", 4.2, "field 'table': expected one of '4.1', '4.2' or null; got 4.2"),
     ("dynamics", "dynamic", "field 'dynamics': expected one of 'quasi_static', "
      "'quasi_dynamic'; got 'dynamic'"),
     ("settle", "yes", "field 'settle': expected one of 'never', 'always', 'fallback', 'rest'"),
@@ -211,10 +219,10 @@ def test_an_unknown_field_in_the_shipped_file_lists_the_allowed_ones(tmp_path):
      "field 'object.fallback.pose.rotation': expected 4 numbers [qx, qy, qz, qw] with a "
      "non-zero norm"),
     ("object.fallback", 3, "field 'object.fallback': expected a non-empty string or a mapping "
-     "(fields: asset, scale, pose, resolution_m) or null; got 3"),
+     "(fields: asset, scale, linear, pose, resolution_m) or null; got 3"),
     ("object.fallback", {"assett": "cube"},
-     "field 'object.fallback.assett': unknown field; allowed fields are asset, scale, pose, "
-     "resolution_m"),
+     "field 'object.fallback.assett': unknown field; allowed fields are asset, scale, linear, "
+     "pose, resolution_m"),
     ("object.scale", [1, 1], "field 'object.scale': expected a list of 3 numbers > 0"),
     ("object.scale", -1, "field 'object.scale': expected a number > 0; got -1"),
     ("environment.bounds", [[0, 0, 0], [1, -1, 1]],
@@ -266,8 +274,8 @@ def test_file_level_errors(tmp_path):
     with pytest.raises(ValueError, match=r"bad\.yaml: expected a mapping \(fields: tasks, "
                        r"version\); got \[1, 2\]"):
         load_tasks(bad)
-    bad.write_text("tasks: []\nversion: 2\n")
-    with pytest.raises(ValueError, match="field 'version': expected 1; got 2"):
+    bad.write_text("tasks: []\nversion: 3\n")
+    with pytest.raises(ValueError, match="field 'version': expected one of 1, 2; got 3"):
         load_tasks(bad)
     with pytest.raises(ValueError, match="task 'plane_box_push', field 'name': expected a name "
                        "no other task has; got 'plane_box_push', also task #1"):
@@ -397,6 +405,7 @@ def test_assets_dir_selects_the_scans(tasks, monkeypatch):
     monkeypatch.setenv("CONTACTBENCH_ASSETS_DIR", str(STOCS_DIR))
     prob, info = t.build()
     assert not info["stand_in"] and np.array_equal(prob.start, np.asarray(t.start))
+    assert info["thesis_geometry"] is True
 
 
 # -- running -------------------------------------------------------------------------------

@@ -1,5 +1,6 @@
-# STOCS tasks of thesis Tables 4.1 (2-D) and 4.2 (3-D); schema and loader:
-# contactbench.reproduce.stocs.tasks (unknown, missing or mistyped fields are errors).
+# STOCS tasks of thesis Tables 4.1 (2-D) and 4.2 (3-D). Schema (version 2), field by field:
+# README.md, "STOCS tasks file"; loader: contactbench.reproduce.stocs.tasks (unknown, missing
+# or mistyped fields are errors).
 #
 # Units: m, kg, s, rad. Poses: 3-D [x, y, z, qx, qy, qz, qw]; planar [x, z, theta] in the x-z
 # plane (theta counter-clockwise, i.e. about -y). Manipulator contact: points and inward normals
@@ -11,7 +12,9 @@
 # also tilt it to the nearest resting pose. mu_strategy: IPOPT's barrier update,
 # adaptive (default) or monotone. proximal_weight: weight of a proximal term that keeps each
 # inner solve near the current iterate (default 0, as the thesis).
-# Mesh entries: an asset name, or {asset, scale, pose: {translation, rotation}, resolution_m};
+# relaxation: box tolerance on every pose coordinate of the first / last knot (default 1e-3).
+# Mesh entries: an asset name, or {asset, scale, linear, pose: {translation, rotation},
+# resolution_m};
 # "stocs3d:<name>" meshes are read from --assets-dir / $CONTACTBENCH_ASSETS_DIR, else the
 # fallback (a procedural stand-in in the same frame) is used.
 # Sources: [facts] tasks_facts.json of the STOCS-3D assets folder (its task configurations);
@@ -21,7 +24,7 @@
 # SDF bounds: a box around the motion, roomy in z (outside a cropped grid the SDF is only a
 # lower bound, which reads as penetration).
 
-version: 1
+version: 2
 tasks:
   # ------------------------------------------------------------------ Table 4.1 (2-D)
   - name: uneven_dented_push
@@ -234,8 +237,7 @@ tasks:
     dynamics: quasi_dynamic
     # STOCS-3D cfg/plane_shoe.py's pose relaxation (the thesis gives none); at 1e-3 it does
     # not converge.
-    start_tol: 0.01
-    goal_tol: 0.01
+    relaxation: {start: 0.01, goal: 0.01}
     oracle: {d_min: 0.005, d_max: 0.01}
     thesis: {points: 17890, outer_iters: 5, index_points: 4.2, time_s: 92.41}
     source: "[facts] plane_shoe"
@@ -271,8 +273,7 @@ tasks:
     knots: 11
     dt: 0.1
     dynamics: quasi_dynamic
-    start_tol: 0.01
-    goal_tol: 0.01
+    relaxation: {start: 0.01, goal: 0.01}
     oracle: {d_min: 0.001, d_max: 0.1}
     thesis: {points: 67359, outer_iters: 3, index_points: 4.91, time_s: 37.93}
     source: >-
@@ -474,8 +475,7 @@ tasks:
     knots: 11
     dt: 0.1
     dynamics: quasi_dynamic
-    start_tol: 0.1
-    goal_tol: 0.1
+    relaxation: {start: 0.1, goal: 0.1}
     oracle: {d_min: 0.001, d_max: 0.1}
     thesis: {points: 67359, outer_iters: 9, index_points: 11.72, time_s: 277.36}
     source: >-
@@ -517,8 +517,7 @@ tasks:
     oracle: {d_min: 0.001, d_max: 0.1}
     # STOCS-3D cfg/fractal_sphere.py's 0.1: the facts' start cannot be held at rest by the
     # finger and one terrain point (3e-3 N m short, benchmarks/stocs_rest_lp.py).
-    start_tol: 0.1
-    goal_tol: 0.1
+    relaxation: {start: 0.1, goal: 0.1}
     # Proximal term: without it IPOPT turns the sphere's index points away from the terrain
     # and sinks the rest of it (BENCHMARKS.md).
     proximal_weight: 10.0
@@ -556,8 +555,7 @@ tasks:
     knots: 11
     dt: 0.1
     dynamics: quasi_dynamic
-    start_tol: 0.01
-    goal_tol: 0.01
+    relaxation: {start: 0.01, goal: 0.01}
     oracle: {d_min: 0.001, d_max: 0.03}
     thesis: {points: 13316, outer_iters: 7, index_points: 10.19, time_s: 424.5}
     source: >-
@@ -595,8 +593,7 @@ tasks:
     knots: 6
     dt: 0.1
     dynamics: quasi_dynamic
-    start_tol: 0.01
-    goal_tol: 0.01
+    relaxation: {start: 0.01, goal: 0.01}
     oracle: {d_min: 0.001, d_max: 0.03}
     # Proximal term, for time: fewer outer iterations here; on every task it solves fewer
     # (BENCHMARKS.md).
@@ -635,8 +632,7 @@ tasks:
     knots: 6
     dt: 0.1
     dynamics: quasi_dynamic
-    start_tol: 0.005
-    goal_tol: 0.005
+    relaxation: {start: 0.005, goal: 0.005}
     oracle: {d_min: 0.005, d_max: 0.04}
     thesis: {points: 67283, outer_iters: 3, index_points: 26.61, time_s: 116.6}
     source: >-

@@ -1,4 +1,7 @@
-"""Tables 4.1 / 4.2 beside the thesis' numbers, and the oracle comparison of Figs. 4.7 / 4.8."""
+"""Tables 4.1 / 4.2 beside the thesis' numbers, user tasks, and the oracle comparison.
+
+The oracle comparison is that of thesis Figs. 4.7 / 4.8.
+"""
 
 from __future__ import annotations
 
@@ -7,9 +10,12 @@ from typing import Any
 
 import numpy as np
 
-from contactbench.reproduce.stocs.run import ORACLES
+from contactbench.reproduce.stocs.run import ERROR, GEOMETRY_ERROR, INTERRUPTED, ORACLES
 
-__all__ = ["oracle_matrix_table", "oracle_summary_table", "results_table", "summarise_oracles"]
+__all__ = ["failure_notes", "oracle_matrix_table", "oracle_summary_table", "results_table",
+           "results_tables", "summarise_oracles", "user_results_table"]
+
+_NO_PLAN = (GEOMETRY_ERROR, ERROR, INTERRUPTED)
 
 
 def summarise_oracles(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
@@ -62,18 +68,38 @@ def _status_cell(status: str) -> str:
     return f"[green]{status}[/green]" if status == "SUCCESS" else f"[red]{status}[/red]"
 
 
+def _robust_cell(r: Mapping[str, Any]) -> str:
+    seen = r.get("robust_statuses") or []
+    return "-" if not seen else f"{sum(s == 'SUCCESS' for s in seen)}/{len(seen)}"
+
+
+def _checker_cells(r: Mapping[str, Any]) -> tuple[str, str]:
+    pen, bal = r.get("penetration_m"), r.get("balance_residual")
+    return "-" if pen is None else f"{1e3 * pen:.2f}", "-" if bal is None else f"{bal:.0e}"
+
+
+_CHECKER = ("pen mm and balance (N, N m): the checker's maxima over all knots and the whole "
+            "cloud")
+_ROBUST = "robust: perturbed copies solved (--robustness)"
+
+
 def results_table(rows: Sequence[Mapping[str, Any]], title: str = "STOCS"):
-    """A :class:`rich.table.Table` of :func:`run_tasks` rows: ours, then the thesis' in brackets."""
+    """A :class:`rich.table.Table` of the thesis rows: ours, then the thesis' in brackets.
+
+    Rows of user tasks (``table`` None) are left out: see :func:`user_results_table`.
+    """
     from rich import box
     from rich.table import Table
 
+    rows = [r for r in rows if r.get("table") is not None]
+    robust = any(r.get("robust_statuses") for r in rows)
     table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True,
                   caption_justify="left",
-                  caption="(thesis) in brackets; ratio = thesis time / ours; * procedural "
-                  "stand-in geometry (see stocs_tasks.yaml); pen mm and balance (N, N m): the "
-                  "checker's maxima over all knots and the whole cloud")
+                  caption="(thesis) in brackets; ratio = thesis time / ours; * geometry other "
+                  "than the thesis' (a procedural stand-in, see stocs_tasks.yaml); "
+                  + _CHECKER + ("; " + _ROBUST if robust else ""))
     for col in ("task", "points", "iters", "index/step", "time s", "ratio", "status",
-                "pen mm", "balance"):
+                "pen mm", "balance", *(("robust",) if robust else ())):
         table.add_column(col, justify="left" if col in ("task", "status") else "right",
                          no_wrap=True)
     last = None
@@ -84,18 +110,63 @@ def results_table(rows: Sequence[Mapping[str, Any]], title: str = "STOCS"):
             table.add_row(f"[bold]Table {r['table']}[/bold]")
         last = r["table"]
         ratio = r.get("time_ratio")
-        pen, bal = r.get("penetration_m"), r.get("balance_residual")
         table.add_row(
-            r["task"] + ("*" if r.get("stand_in") else ""),
+            r["task"] + ("*" if r.get("thesis_geometry") is False else ""),
             _cell(r.get("n_points"), r.get("thesis_points"), ","),
             _cell(r.get("outer_iters"), r.get("thesis_outer_iters"), "d"),
             _cell(r.get("index_points"), r.get("thesis_index_points"), ".2f"),
             _cell(r.get("time_s"), r.get("thesis_time_s"), ".1f"),
             "-" if ratio is None else f"{ratio:.2f}",
             _status_cell(r["status"]),
-            "-" if pen is None else f"{1e3 * pen:.2f}",
-            "-" if bal is None else f"{bal:.0e}")
+            *_checker_cells(r),
+            *((_robust_cell(r),) if robust else ()))
     return table
+
+
+def user_results_table(rows: Sequence[Mapping[str, Any]], title: str = "STOCS, user tasks"):
+    """A :class:`rich.table.Table` of the user tasks' rows (``table`` None): no thesis columns."""
+    from rich import box
+    from rich.table import Table
+
+    rows = [r for r in rows if r.get("table") is None]
+    robust = any(r.get("robust_statuses") for r in rows)
+    table = Table(title=title, box=box.SIMPLE_HEAD, pad_edge=False, collapse_padding=True,
+                  caption_justify="left",
+                  caption="* a fallback replaced a requested mesh; " + _CHECKER
+                  + ("; " + _ROBUST if robust else ""))
+    for col in ("task", "points", "iters", "index/step", "time s", "status", "pen mm",
+                "balance", *(("robust",) if robust else ())):
+        table.add_column(col, justify="left" if col in ("task", "status") else "right",
+                         no_wrap=True)
+    for r in rows:
+        table.add_row(
+            r["task"] + ("*" if r.get("stand_in") else ""),
+            _cell(r.get("n_points"), None, ","),
+            _cell(r.get("outer_iters"), None, "d"),
+            _cell(r.get("index_points"), None, ".2f"),
+            _cell(r.get("time_s"), None, ".1f"),
+            _status_cell(r["status"]),
+            *_checker_cells(r),
+            *((_robust_cell(r),) if robust else ()))
+    return table
+
+
+def results_tables(rows: Sequence[Mapping[str, Any]], title: str = "STOCS",
+                   user_title: str = "STOCS, user tasks") -> list:
+    """The tables of :func:`run_tasks` rows: the thesis rows', then the user tasks' (if any)."""
+    out = []
+    if any(r.get("table") is not None for r in rows):
+        out.append(results_table(rows, title))
+    if any(r.get("table") is None for r in rows):
+        out.append(user_results_table(rows, user_title))
+    return out
+
+
+def failure_notes(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """``"task (oracle): STATUS: message"`` for each row that gave no plan (see ``run``)."""
+    return [f"{r['task']} ({r['oracle']}): {r['status']}: "
+            f"{'; '.join(r.get('diagnostics') or []) or 'no message'}"
+            for r in rows if r.get("status") in _NO_PLAN]
 
 
 def oracle_matrix_table(rows: Sequence[Mapping[str, Any]]):
@@ -114,7 +185,8 @@ def oracle_matrix_table(rows: Sequence[Mapping[str, Any]]):
             if r is None:
                 cells.append("")
             elif r["status"] == "SUCCESS":
-                cells.append(f"[green]ok[/green] {r['index_points']:.2f}")
+                ip = r.get("index_points")
+                cells.append("[green]ok[/green] " + ("-" if ip is None else f"{ip:.2f}"))
             else:
                 cells.append(f"[red]{r['status'].lower()}[/red]")
         table.add_row(task, *cells)

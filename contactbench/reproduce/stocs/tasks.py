@@ -4,7 +4,13 @@ Each dataclass below is one level of ``stocs_tasks.yaml``, field for field;
 :func:`load_tasks` reads a file through :func:`contactbench.typed.load_dataclass`,
 so an unknown key, a missing one or a wrong type is an error that names the
 file, the task and the field. Rules between fields (pose length, inertia,
-bounds) are checked in ``__post_init__``.
+bounds) are checked in ``__post_init__``. README.md ("STOCS tasks file")
+documents the schema field by field.
+
+Versions: the file's top-level ``version`` is :data:`TASKS_FILE_VERSION` (2).
+A file without one is version 1, read as before: its ``start_tol`` /
+``goal_tol`` become ``relaxation: {start, goal}``; a version 2 file refuses
+the old names and says what to write instead.
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ import difflib
 import os
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
@@ -29,6 +35,10 @@ from contactbench.reproduce.stocs.settle import rest_pose, rest_pose_planar, set
 from contactbench.typed import Bounds, FieldError, Length, load_dataclass
 
 DEFAULT_TASKS_FILE = Path(__file__).with_name("stocs_tasks.yaml")
+TASKS_FILE_VERSION = 2
+"""The tasks-file schema this module writes and reads (it also reads version 1)."""
+USER_TABLE = "user"
+"""What :func:`select_tasks` calls the tasks that belong to no thesis table."""
 
 Table = Literal["4.1", "4.2"]
 SettleMode = Literal["never", "always", "fallback", "rest"]
@@ -37,6 +47,7 @@ TABLES: tuple[str, ...] = get_args(Table)
 SETTLE_MODES: tuple[str, ...] = get_args(SettleMode)
 
 Vec3 = tuple[float, float, float]
+Mat3 = tuple[Vec3, Vec3, Vec3]
 Positive = Annotated[float, Bounds(gt=0)]
 NonNegative = Annotated[float, Bounds(ge=0)]
 Text = Annotated[str, Length(min=1)]
@@ -44,6 +55,8 @@ Scale = Positive | tuple[Positive, Positive, Positive]
 
 _POSE_LAYOUT = {True: (3, "[x, z, theta]"), False: (7, "[x, y, z, qx, qy, qz, qw]")}
 _BOUNDS_FORM = "[[xmin, ymin, zmin], [xmax, ymax, zmax]] with max > min"
+_LINEAR_FORM = ("a non-singular 3 x 3 matrix (rows) [[a, b, c], [d, e, f], [g, h, i]] "
+                "(smallest singular value > 1e-9 times the largest)")
 
 
 def _text(s: str) -> str:
@@ -86,8 +99,12 @@ class MeshRef:
     scale
         Per-axis scale, applied first; one number scales all three axes
         (stored as three).
+    linear
+        (3, 3) matrix (rows) applied after ``scale`` and before ``pose``
+        (shear, reflection, any non-singular map); None: identity. The mass
+        properties are computed from the transformed mesh.
     pose
-        Placement applied after scaling.
+        Placement applied after scaling and ``linear``.
     resolution_m
         Overrides the owning spec's cloud / SDF resolution for this mesh
         (a stand-in may need another spacing to match the thesis' point count).
@@ -95,11 +112,13 @@ class MeshRef:
 
     asset: Text
     scale: Scale = (1.0, 1.0, 1.0)
+    linear: Mat3 | None = None
     pose: MeshPose = field(default_factory=MeshPose)
     resolution_m: Positive | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scale", _scale3(self.scale))
+        _check_linear(self.linear)
 
     @property
     def translation(self) -> tuple[float, float, float]:
@@ -118,12 +137,24 @@ class MeshRef:
         mesh = get_mesh(self.asset, assets_dir=assets_dir)
         if self.scale != (1.0, 1.0, 1.0):
             mesh.apply_transform(np.diag([*self.scale, 1.0]))
+        if self.linear is not None:
+            tf = np.eye(4)
+            tf[:3, :3] = self.linear
+            mesh.apply_transform(tf)  # trimesh reverses the faces of a reflection
         if self.translation != (0.0, 0.0, 0.0) or self.rotation != (0.0, 0.0, 0.0, 1.0):
             tf = np.eye(4)
             tf[:3, :3] = quat_to_matrix(np.asarray(self.rotation))
             tf[:3, 3] = self.translation
             mesh.apply_transform(tf)
         return mesh
+
+
+def _check_linear(linear: Sequence[Sequence[float]] | None) -> None:
+    if linear is None:
+        return
+    sv = np.linalg.svd(np.asarray(linear, dtype=float), compute_uv=False)
+    if not sv[-1] > 1e-9 * sv[0]:
+        raise FieldError("linear", _LINEAR_FORM, [list(r) for r in linear])
 
 
 def _as_ref(fallback: str | MeshRef | None) -> MeshRef | None:
@@ -134,15 +165,16 @@ def _as_ref(fallback: str | MeshRef | None) -> MeshRef | None:
 class ObjectSpec:
     """The manipulated object: its mesh (object frame), stand-in, and point-cloud spacing.
 
-    ``asset``, ``scale``, ``pose`` and ``resolution_m`` are the mesh's own
-    fields (:class:`MeshRef`, also as ``mesh``); ``fallback`` is an asset
-    name or a mesh entry, used when the mesh needs the STOCS-3D assets and
-    none are given.
+    ``asset``, ``scale``, ``linear``, ``pose`` and ``resolution_m`` are the
+    mesh's own fields (:class:`MeshRef`, also as ``mesh``); ``fallback`` is
+    an asset name or a mesh entry, used when the mesh needs the STOCS-3D
+    assets and none are given (only then is the task's geometry a stand-in).
     """
 
     asset: Text
     cloud_resolution_m: Positive
     scale: Scale = (1.0, 1.0, 1.0)
+    linear: Mat3 | None = None
     pose: MeshPose = field(default_factory=MeshPose)
     resolution_m: Positive | None = None
     fallback: Text | MeshRef | None = None
@@ -157,8 +189,9 @@ def _finish_mesh_fields(spec: ObjectSpec | EnvironmentSpec) -> None:
     """Normalise the mesh fields an object and an environment share, and build ``mesh``."""
     object.__setattr__(spec, "scale", _scale3(spec.scale))
     object.__setattr__(spec, "fallback", _as_ref(spec.fallback))
-    object.__setattr__(spec, "mesh", MeshRef(spec.asset, spec.scale, spec.pose,
-                                             spec.resolution_m))
+    object.__setattr__(spec, "mesh", MeshRef(asset=spec.asset, scale=spec.scale,
+                                             linear=spec.linear, pose=spec.pose,
+                                             resolution_m=spec.resolution_m))
 
 
 @dataclass(frozen=True)
@@ -173,6 +206,7 @@ class EnvironmentSpec:
     asset: Text
     sdf_resolution_m: Positive
     scale: Scale = (1.0, 1.0, 1.0)
+    linear: Mat3 | None = None
     pose: MeshPose = field(default_factory=MeshPose)
     resolution_m: Positive | None = None
     fallback: Text | MeshRef | None = None
@@ -212,6 +246,18 @@ class OracleThresholds:
 
 
 @dataclass(frozen=True)
+class Relaxation:
+    """How far the first and last knots may be from ``start`` and ``goal``.
+
+    A box tolerance on every pose coordinate: metres on positions, and on
+    the quaternion's components (3-D) or on theta in radians (planar).
+    """
+
+    start: NonNegative = 1e-3
+    goal: NonNegative = 1e-3
+
+
+@dataclass(frozen=True)
 class ThesisFigures:
     """One row of Table 4.1 / 4.2 (None where the table gives nothing)."""
 
@@ -220,22 +266,34 @@ class ThesisFigures:
     index_points: NonNegative | None = None
     time_s: Positive | None = None
 
+    @property
+    def given(self) -> bool:
+        """True if any figure is given."""
+        return any(v is not None for v in (self.points, self.outer_iters, self.index_points,
+                                           self.time_s))
 
-@dataclass(frozen=True)
+
+@dataclass(frozen=True, kw_only=True)
 class StocsTask:
-    """One STOCS task of Table 4.1 or 4.2, as data.
+    """One STOCS task, of Table 4.1 or 4.2 or a user's own, as data.
 
     Attributes
     ----------
     name, table, row
-        Identifier, ``"4.1"`` or ``"4.2"``, and the thesis' row label
-        (default: the name).
+        Identifier; ``"4.1"`` or ``"4.2"``, or None for a user task that
+        belongs to no thesis table (it may not give ``thesis`` figures); and
+        the row label (default: the name).
     object, environment
         Geometry (see :class:`ObjectSpec`, :class:`EnvironmentSpec`).
     planar
         2-D task in the x-z plane; poses are then [x, z, theta].
     start, goal
         (7,) [x, y, z, qx, qy, qz, qw] or, planar, (3,) [x, z, theta].
+    state_bounds
+        (2, 3) box [[xmin, ymin, zmin], [xmax, ymax, zmax]] on the object
+        frame's origin (world frame) at every knot, the planner's
+        ``position_bounds`` (planar: only x and z are used); start and goal
+        must lie in it. None: unbounded.
     settle
         ``"always"``: lower (or raise) start and goal along z until the
         object touches the support below; ``"fallback"``: only when a
@@ -252,8 +310,10 @@ class StocsTask:
         (uniform density, scaled to ``mass``).
     knots, dt, dynamics
         N = T + 1 knots, step in s, ``"quasi_static"`` or ``"quasi_dynamic"``.
-    start_tol, goal_tol
-        Box tolerance on every pose coordinate.
+    relaxation
+        Box tolerance on every pose coordinate of the first / last knot
+        (:class:`Relaxation`; also as ``start_tol`` / ``goal_tol``, the
+        version 1 names).
     oracle
         Oracle thresholds (also as ``d_min`` / ``d_max``).
     mu_strategy
@@ -269,7 +329,7 @@ class StocsTask:
     """
 
     name: Text
-    table: Table
+    table: Table | None = None
     object: ObjectSpec
     environment: EnvironmentSpec
     start: tuple[float, ...]
@@ -280,14 +340,14 @@ class StocsTask:
     mass: Positive
     row: Text | None = None
     planar: bool = False
+    state_bounds: tuple[Vec3, Vec3] | None = None
     settle: SettleMode = "never"
     com: Vec3 | None = None
     inertia: tuple[Vec3, Vec3, Vec3] | None = None
     knots: Annotated[int, Bounds(ge=2)] = 11
     dt: Positive = 0.1
     dynamics: Dynamics = "quasi_dynamic"
-    start_tol: NonNegative = 1e-3
-    goal_tol: NonNegative = 1e-3
+    relaxation: Relaxation = field(default_factory=Relaxation)
     oracle: OracleThresholds = field(default_factory=OracleThresholds)
     mu_strategy: MuStrategy = "adaptive"
     proximal_weight: NonNegative | None = None
@@ -305,6 +365,12 @@ class StocsTask:
             if not self.planar and np.linalg.norm(pose[3:]) < 1e-9:
                 raise FieldError(key, f"{n} numbers {layout} with a non-zero quaternion",
                                  list(pose))
+        if self.state_bounds is not None:
+            self._check_state_bounds()
+        if self.table is None and self.thesis.given:
+            raise FieldError("thesis", "no thesis figures on a task with no table (set "
+                             "table: '4.1' or '4.2', or leave thesis out)",
+                             asdict(self.thesis))
         if self.planar and not self.object.planar_contour:
             raise FieldError("object.planar_contour", "true for a planar task (the object "
                              "cloud must lie in the y = 0 plane)", self.object.planar_contour)
@@ -317,6 +383,33 @@ class StocsTask:
         object.__setattr__(self, "row", _text(self.name if self.row is None else self.row))
         for key in ("stand_in", "notes", "source"):
             object.__setattr__(self, key, _text(getattr(self, key)))
+
+    def _check_state_bounds(self) -> None:
+        lo, hi = (np.asarray(b, dtype=float) for b in self.state_bounds)
+        box = [list(b) for b in self.state_bounds]
+        if not np.all(hi > lo):
+            raise FieldError("state_bounds", _BOUNDS_FORM, box)
+        # Planar poses are [x, z, theta]; the box's y range is not used.
+        cols = [0, 2] if self.planar else [0, 1, 2]
+        for key in ("start", "goal"):
+            pose = getattr(self, key)
+            pos = np.array([pose[0], 0.0, pose[1]]) if self.planar else np.asarray(pose[:3])
+            if not np.all((lo[cols] <= pos[cols]) & (pos[cols] <= hi[cols])):
+                raise FieldError(key, f"a position inside state_bounds {box} (or widen "
+                                 "state_bounds)", list(pose))
+
+    @property
+    def start_tol(self) -> float:
+        return self.relaxation.start
+
+    @property
+    def goal_tol(self) -> float:
+        return self.relaxation.goal
+
+    @property
+    def is_user_task(self) -> bool:
+        """True for a task of no thesis table."""
+        return self.table is None
 
     @property
     def contact_points(self) -> tuple[Vec3, ...]:
@@ -340,8 +433,10 @@ class StocsTask:
         """The object and environment entries that will be built, and whether a stand-in is.
 
         A ``stocs3d:`` mesh is used when an assets folder is known (argument
-        or ``$CONTACTBENCH_ASSETS_DIR``), its fallback otherwise. Any mesh
-        that is not a STOCS-3D scan counts as a stand-in.
+        or ``$CONTACTBENCH_ASSETS_DIR``), its fallback otherwise. The task
+        uses a stand-in exactly when a fallback replaces a requested mesh: a
+        mesh the file asks for (a path, a ``pybullet:`` or procedural name)
+        is what the user chose, not a stand-in.
         """
         root = _assets_root(assets_dir)
         chosen = []
@@ -355,13 +450,24 @@ class StocsTask:
                         f"--assets-dir) or set {ASSETS_DIR_ENV}")
                 ref = spec.fallback
             chosen.append(ref)
-        # The thesis used scanned or modelled meshes throughout: anything but a
-        # STOCS-3D scan is a stand-in for the original.
-        return chosen[0], chosen[1], any(not ref.needs_assets_dir for ref in chosen)
+        replaced = chosen[0] is not self.object.mesh or chosen[1] is not self.environment.mesh
+        return chosen[0], chosen[1], replaced
 
     def uses_stand_in(self, assets_dir: str | Path | None = None) -> bool:
-        """True if any mesh built for this task is a procedural stand-in."""
+        """True if a fallback replaces a mesh of this task (see :meth:`meshes_used`)."""
         return self.meshes_used(assets_dir)[2]
+
+    def thesis_geometry(self, assets_dir: str | Path | None = None) -> bool | None:
+        """Whether the thesis' own meshes are built: both are STOCS-3D scans.
+
+        None for a user task (no thesis to compare with); False where either
+        mesh is not a scan: a fallback, or a procedural mesh for one the
+        thesis did not publish.
+        """
+        if self.is_user_task:
+            return None
+        obj, env, _ = self.meshes_used(assets_dir)
+        return obj.needs_assets_dir and env.needs_assets_dir
 
     def build(self, assets_dir: str | Path | None = None) -> tuple[StocsProblem, dict]:
         """Meshes, cloud, SDF (disk-cached by :func:`build_sdf`) and the problem.
@@ -371,8 +477,18 @@ class StocsTask:
         problem
             The :class:`StocsProblem`.
         info
-            ``stand_in`` (bool), ``object_asset``, ``environment_asset``,
-            ``setup_s`` and the settled ``start`` / ``goal``.
+            ``stand_in`` (bool: a fallback replaced a mesh),
+            ``thesis_geometry`` (see :meth:`thesis_geometry`),
+            ``object_asset``, ``environment_asset``, ``setup_s`` and the
+            settled ``start`` / ``goal``.
+
+        Raises
+        ------
+        MeshError
+            A mesh that cannot be closed (:mod:`contactbench.geometry.mesh`).
+        ValueError
+            Any other geometry that cannot be built (unknown asset, missing
+            file, a planar cloud off the plane, ...).
         """
         t0 = time.perf_counter()
         root = _assets_root(assets_dir)
@@ -390,12 +506,11 @@ class StocsTask:
                         bounds=bounds)
         com, inertia = self._mass_properties(obj)
         start, goal = np.asarray(self.start, float), np.asarray(self.goal, float)
-        replaced = obj_ref is not self.object.mesh or env_ref is not self.environment.mesh
         if self.settle == "rest":
             rest = rest_pose_planar if self.planar else rest_pose
             start = rest(cloud.points, sdf, start, com)
             goal = rest(cloud.points, sdf, goal, com)
-        elif self.settle == "always" or (self.settle == "fallback" and replaced):
+        elif self.settle == "always" or (self.settle == "fallback" and stand_in):
             start = settle_pose(cloud.points, sdf, start, self.planar)
             goal = settle_pose(cloud.points, sdf, goal, self.planar)
         problem = StocsProblem(
@@ -405,8 +520,11 @@ class StocsTask:
                                        np.asarray(self.contact_normals)),
             start=start, goal=goal, knots=self.knots, dt=self.dt, dynamics=self.dynamics,
             planar=self.planar, friction_edges=2 if self.planar else 6,
-            start_tol=self.start_tol, goal_tol=self.goal_tol)
-        info = {"stand_in": stand_in, "object_asset": obj_ref.asset,
+            start_tol=self.start_tol, goal_tol=self.goal_tol,
+            position_bounds=None if self.state_bounds is None else np.asarray(
+                self.state_bounds, dtype=float))
+        info = {"stand_in": stand_in, "thesis_geometry": self.thesis_geometry(assets_dir),
+                "object_asset": obj_ref.asset,
                 "environment_asset": env_ref.asset, "setup_s": time.perf_counter() - t0,
                 "start": problem.start.tolist(), "goal": problem.goal.tolist()}
         return problem, info
@@ -439,7 +557,32 @@ def _assets_root(assets_dir: str | Path | None) -> Path | None:
 @dataclass(frozen=True)
 class _TasksFile:
     tasks: tuple[Any, ...]  # each loaded on its own, so its errors name the task
-    version: Literal[1] = 1
+    version: Literal[1, 2] = 1  # no version: a file written before versions were
+
+
+_V1_RELAXATION = {"start_tol": "start", "goal_tol": "goal"}
+
+
+def _upgrade_task(raw: Any, version: int, where: str) -> Any:
+    """A task of a ``version`` file as a version 2 mapping (the v1 names moved)."""
+    if not isinstance(raw, Mapping):
+        return raw  # the typed loader says what is wrong with it
+    old = [k for k in _V1_RELAXATION if k in raw]
+    if not old:
+        return raw
+    if version >= 2:
+        given = ", ".join(f"{_V1_RELAXATION[k]}: {raw[k]!r}" for k in old)
+        raise ValueError(f"{where}, field {old[0]!r}: a version 1 name; version 2 writes "
+                         f"relaxation: {{{given}}} (or declare version: 1)")
+    if "relaxation" in raw:
+        raise ValueError(f"{where}, field {old[0]!r}: give the tolerances once, as "
+                         f"relaxation: {{start: ..., goal: ...}} or as start_tol / goal_tol")
+    task = {k: v for k, v in raw.items() if k not in _V1_RELAXATION}
+    task["relaxation"] = {_V1_RELAXATION[k]: raw[k] for k in old}
+    return task
+
+
+_SELECTORS = ("all", *TABLES, USER_TABLE)
 
 
 def load_tasks(path: str | Path | None = None) -> list[StocsTask]:
@@ -448,7 +591,9 @@ def load_tasks(path: str | Path | None = None) -> list[StocsTask]:
     Parameters
     ----------
     path
-        YAML file with a top-level ``tasks:`` list (see the shipped file).
+        YAML file with a top-level ``tasks:`` list and ``version:`` (2; a file
+        without it is read as version 1). README.md, "STOCS tasks file",
+        documents the schema.
 
     Returns
     -------
@@ -476,10 +621,16 @@ def load_tasks(path: str | Path | None = None) -> list[StocsTask]:
         raise ValueError(f"{where} is not valid YAML: {exc}") from None
     tasks: list[StocsTask] = []
     seen: dict[str, int] = {}
-    for i, raw in enumerate(load_dataclass(_TasksFile, data, where=where).tasks):
+    tasks_file = load_dataclass(_TasksFile, data, where=where)
+    for i, raw in enumerate(tasks_file.tasks):
         name = raw.get("name") if isinstance(raw, Mapping) else None
         label = repr(name) if isinstance(name, str) and name.strip() else f"#{i + 1}"
-        task = load_dataclass(StocsTask, raw, where=f"{where}, task {label}")
+        at = f"{where}, task {label}"
+        task = load_dataclass(StocsTask, _upgrade_task(raw, tasks_file.version, at), where=at)
+        if task.name in _SELECTORS:
+            raise ValueError(f"{at}, field 'name': expected a name other than "
+                             f"{', '.join(_SELECTORS)} (they select groups of tasks); got "
+                             f"{task.name!r}")
         if task.name in seen:
             raise ValueError(f"{where}, task {label}, field 'name': expected a name no other "
                              f"task has; got {task.name!r}, also task #{seen[task.name] + 1}")
@@ -492,7 +643,8 @@ def select_tasks(tasks: Sequence[StocsTask], names: str | Sequence[str] | None
                  ) -> list[StocsTask]:
     """The tasks named in ``names`` (comma-separated string or list), in that order.
 
-    ``None`` or ``"all"`` selects every task; ``"4.1"`` / ``"4.2"`` one table.
+    ``None`` or ``"all"`` selects every task; ``"4.1"`` / ``"4.2"`` one table;
+    ``"user"`` the tasks of no table.
     """
     if names is None:
         return list(tasks)
@@ -505,13 +657,16 @@ def select_tasks(tasks: Sequence[StocsTask], names: str | Sequence[str] | None
             out += list(tasks)
         elif n in TABLES:
             out += [t for t in tasks if t.table == n]
+        elif n == USER_TABLE:
+            out += [t for t in tasks if t.is_user_task]
         elif n in by_name:
             out.append(by_name[n])
         else:
             close = difflib.get_close_matches(n, list(by_name), n=3)
             hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
             raise ValueError(f"unknown task {n!r}{hint}; pass names from: "
-                             f"{', '.join(by_name)} (or 'all', '4.1', '4.2')")
+                             f"{', '.join(by_name)} (or 'all', '4.1', '4.2', "
+                             f"'{USER_TABLE}')")
     if not out:
         raise ValueError("no tasks selected; pass at least one task name")
     return list(dict.fromkeys(out))  # drop repeats, keep order
