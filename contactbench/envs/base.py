@@ -14,6 +14,13 @@ impedance controller loop, the Table 7.1 features and the observation space
 built from the task's feature specs, the reward sum of section 7.4.3, the
 interpenetration guard, the ``info`` keys of :class:`StepInfo`, state
 snapshots and rendering.
+
+A layout of two arms (``ActionLayout(arms=2)``) gets the two-arm robot
+(:class:`~contactbench.envs.sim.bimanual.Bimanual`), one twist per arm in
+the action and a :class:`MultiArmNominal`; the per-arm features (commands,
+pose differences, wrenches, twists) hold one block per arm, left arm first,
+and the manipuland, goal and point-cloud features are in the first arm's
+end-effector frame.
 """
 
 from __future__ import annotations
@@ -27,12 +34,14 @@ from typing import Any, ClassVar, TypedDict
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from contactbench.envs import features as F
 from contactbench.envs.context import PERTURBATIONS, SPLITS, check_choice
 from contactbench.envs.nominal import NominalTrajectory
 from contactbench.envs.providers import make_provider
 from contactbench.envs.sim.backend import PhysicsConfig, SimBackend
+from contactbench.envs.sim.bimanual import Bimanual
 from contactbench.envs.sim.panda import ImpedanceGains, Panda
 from contactbench.envs.spec import CONTACTS, KEYPOINTS, WINDOW, FeatureSpec, TaskSpec
 from contactbench.geometry.transforms import integrate, twist_between
@@ -127,6 +136,85 @@ class StepInfo(TypedDict, total=False):
     reward_task: float
 
 
+@dataclass(frozen=True, eq=False)
+class MultiArmNominal(NominalTrajectory):
+    """A nominal trajectory of two or more arms: the per-arm fields carry an arm axis.
+
+    The other fields are :class:`~contactbench.envs.nominal.NominalTrajectory`'s,
+    shared by the arms; ``contact_points`` are in the first arm's nominal
+    end-effector frame.
+
+    Attributes
+    ----------
+    ee_poses, command_poses : (K, A, 7) float64
+        Each arm's nominal end-effector pose and impedance set-point, world.
+    command_twists : (K, A, 6) float64
+        Each arm's set-point twist over step k, world.
+    wrenches : (K, A, 3, 6) float64
+        Each arm's right finger, left finger and wrist wrench, in that arm's
+        nominal end-effector frame.
+    """
+
+    def __post_init__(self) -> None:
+        ee = np.asarray(self.ee_poses, dtype=np.float64)
+        if ee.ndim != 3 or ee.shape[1] < 2 or ee.shape[2] != 7:
+            raise ValueError("a MultiArmNominal's ee_poses are (K, arms, 7) with two or more "
+                             f"arms; got {ee.shape} (one arm: NominalTrajectory)")
+        k, arms = ee.shape[:2]
+        per_arm = {"ee_poses": (k, arms, 7), "command_poses": (k, arms, 7),
+                   "command_twists": (k, arms, 6), "wrenches": (k, arms, 3, 6)}
+        for name, shape in per_arm.items():
+            arr = np.asarray(getattr(self, name), dtype=np.float64)
+            if arr.shape != shape or not np.all(np.isfinite(arr)):
+                raise ValueError(f"nominal {name} must be finite with shape {shape} (K, arms, "
+                                 f"...); got {arr.shape}")
+            object.__setattr__(self, name, arr)
+        # The shared fields get NominalTrajectory's own checks and conversions.
+        first = self.arm(0)
+        for name in ("object_poses", "contact_points", "contact_mask", "goal"):
+            object.__setattr__(self, name, getattr(first, name))
+
+    @property
+    def arms(self) -> int:
+        return int(self.ee_poses.shape[1])
+
+    def arm(self, i: int) -> NominalTrajectory:
+        """Arm ``i``'s one-arm view: its own poses, twists and wrenches, the shared rest."""
+        return NominalTrajectory(
+            dt=self.dt, ee_poses=np.ascontiguousarray(self.ee_poses[:, i]),
+            command_poses=np.ascontiguousarray(self.command_poses[:, i]),
+            command_twists=np.ascontiguousarray(self.command_twists[:, i]),
+            object_poses=self.object_poses, contact_points=self.contact_points,
+            contact_mask=self.contact_mask, wrenches=np.ascontiguousarray(self.wrenches[:, i]),
+            goal=self.goal, provenance=self.provenance)
+
+
+def arm_nominal(*, ee_poses: np.ndarray, command_poses: np.ndarray,
+                command_twists: np.ndarray, wrenches: np.ndarray,
+                **shared: Any) -> NominalTrajectory:
+    """A nominal from per-arm fields with an arm axis: one arm's, or a :class:`MultiArmNominal`.
+
+    Parameters
+    ----------
+    ee_poses, command_poses : (K, A, 7)
+    command_twists : (K, A, 6)
+    wrenches : (K, A, 3, 6)
+    shared
+        The other :class:`~contactbench.envs.nominal.NominalTrajectory` fields.
+    """
+    fields = {"ee_poses": ee_poses, "command_poses": command_poses,
+              "command_twists": command_twists, "wrenches": wrenches}
+    if np.shape(ee_poses)[1:2] == (1,):
+        return NominalTrajectory(**{k: np.asarray(v)[:, 0] for k, v in fields.items()},
+                                 **shared)
+    return MultiArmNominal(**fields, **shared)
+
+
+def nominal_arms(nominal: NominalTrajectory) -> int:
+    """How many arms a nominal drives."""
+    return nominal.arms if isinstance(nominal, MultiArmNominal) else 1
+
+
 @dataclass(frozen=True)
 class EpisodeSetup:
     """What ``_initialize_episode`` hands the base class.
@@ -134,7 +222,7 @@ class EpisodeSetup:
     Attributes
     ----------
     initial_command : (7,) the impedance set-point the scene settled under
-        (the nominal starts from it too), world
+        (the nominal starts from it too), world; A arms: (A, 7), one row per arm
     keypoints : (N, 3) the subsampled manipuland cloud P_m, manipuland frame
     camera_target : (3,) where ``render`` looks, world
     """
@@ -146,7 +234,11 @@ class EpisodeSetup:
 
 @dataclass
 class EnvState:
-    """A snapshot of one env (see :meth:`NominalTaskEnv.get_state`)."""
+    """A snapshot of one env (see :meth:`NominalTaskEnv.get_state`).
+
+    ``command_pose`` (7,), ``command_twist`` (6,) and ``last_control`` (7,)
+    for one arm; (A, 7), (A, 6) and (7 A,) for A arms.
+    """
 
     episode: int
     sim_state: int
@@ -261,15 +353,14 @@ class NominalTaskEnv(gym.Env):
             self.reward_weights = reward_weights
         self.render_mode = render_mode
         spec = self.task
-        if spec.action.arms != 1:
-            raise ValueError(f"{type(self).__name__}: NominalTaskEnv drives one arm; a "
-                             f"{spec.action.name} layout needs a two-arm robot model")
         self.feature_keys = resolve_features(obs_features, spec.features)
         self.fcfg = feature_config or FeatureConfig()
         self.physics = physics or self.default_physics
         self.dt = self.physics.control_dt
         self.world = self.make_backend(self.physics)
         self.robot = self.make_robot(self.world)
+        self._check_robot(spec)
+        self._arms = self.robot.arms
         self._load_scene()
         self._scale = np.asarray(self.action_scale, dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (spec.action.dim,), dtype=np.float32)
@@ -292,9 +383,29 @@ class NominalTaskEnv(gym.Env):
 
         return PybulletWorld(physics)
 
-    def make_robot(self, world: SimBackend) -> Panda:
-        """The task's robot in ``world`` (the Panda at ``robot_base`` with ``gains``)."""
-        return Panda(world, self.robot_base, self.gains)
+    def make_robot(self, world: SimBackend) -> Panda | Bimanual:
+        """The task's robot in ``world``, from the spec's action layout, with ``gains``.
+
+        One arm: the Panda at ``robot_base``; two: :class:`Bimanual` with its
+        base (between the arms) at ``robot_base``.
+        """
+        if self.task.action.arms == 1:
+            return Panda(world, self.robot_base, self.gains)
+        return Bimanual(world, self.robot_base, self.gains)
+
+    def _check_robot(self, spec: TaskSpec) -> None:
+        name = type(self).__name__
+        arms = len(getattr(self.robot, "arms", ()))
+        if arms != spec.action.arms:
+            raise ValueError(f"{name}: its spec's action layout ({spec.action.name}) drives "
+                             f"{spec.action.arms} arm(s) but make_robot() built a robot with "
+                             f"{arms}; return a Panda for one arm or a Bimanual for two")
+        config = next((f for f in spec.features if f.key == "robot_config"), None)
+        if config is not None and config.shape != (self.robot.dof,):
+            raise ValueError(f"{name}: its spec's robot_config is {config.shape} but the robot "
+                             f"has {self.robot.dof} joints; declare the features with "
+                             f"table_7_1_features(dof={self.robot.dof}, "
+                             f"arms={spec.action.arms})")
 
     def set_curriculum_level(self, level: float | None) -> None:
         """Training only: the curriculum level of later episodes (``TaskSpec.train.curriculum``).
@@ -357,6 +468,12 @@ class NominalTaskEnv(gym.Env):
                             else self._perturb(self.context, rng))
         self._episode += 1
         setup = self._initialize_episode(self.context, self.context_hat)
+        arms = len(self._arms)
+        want = (7,) if arms == 1 else (arms, 7)
+        if np.shape(setup.initial_command) != want:
+            raise ValueError(f"{type(self).__name__}._initialize_episode: initial_command must "
+                             f"be {want} (one (7,) pose per arm); got "
+                             f"{np.shape(setup.initial_command)}")
         self.initial_command = setup.initial_command
         self.keypoints = setup.keypoints
         self.camera_target = setup.camera_target
@@ -367,21 +484,40 @@ class NominalTaskEnv(gym.Env):
         self._prepare_nominal(self.nominal)
         self._t = 0
         self.command_pose = self.initial_command.copy()
-        self._command_twist = np.zeros(6)
-        self._last_control = np.zeros(7)
+        self._command_twist = np.zeros(6) if arms == 1 else np.zeros((arms, 6))
+        self._last_control = np.zeros(7 * arms)
         self._invalid = False
         obs, ev = self._observe()
         return obs, self._info(ev, {})
 
     def _prepare_nominal(self, nom: NominalTrajectory) -> None:
-        te = F.pose_matrix(nom.ee_poses)
-        self._nom_te = te
-        self._nom_command_vec = F.vectorize(F.relative(te, F.pose_matrix(nom.command_poses)))
+        arms = len(self._arms)
+        if nominal_arms(nom) != arms:
+            raise ValueError(f"the nominal drives {nominal_arms(nom)} arm(s) but "
+                             f"{type(self).__name__} has {arms}; return a NominalTrajectory "
+                             "for one arm, a MultiArmNominal (per-arm fields (K, arms, ...), "
+                             "see arm_nominal) for more")
+        per_arm = [nom] if arms == 1 else [nom.arm(i) for i in range(arms)]
+        self._nom_arms = per_arm
+        self._nom_te = [F.pose_matrix(n.ee_poses) for n in per_arm]
+        vecs = [F.vectorize(F.relative(te, F.pose_matrix(n.command_poses)))
+                for te, n in zip(self._nom_te, per_arm, strict=True)]
+        self._nom_command_vec = vecs[0] if arms == 1 else np.concatenate(vecs, axis=1)
         self._nom_clouds = np.ascontiguousarray(
             F.transform_points(F.pose_matrix(nom.object_poses), self.keypoints))
         self._goal_t = F.pose_matrix(nom.goal)
 
+    def _rows(self, x: np.ndarray) -> Sequence[np.ndarray]:
+        """Per-arm rows of a command, twist or position (one arm: the array itself)."""
+        return (x,) if len(self._arms) == 1 else x
+
+    def _require_reset(self, call: str) -> None:
+        if self.nominal is None:
+            raise ResetNeeded(f"{type(self).__name__}.{call}() before reset(): call reset() "
+                              "first")
+
     def step(self, action):
+        self._require_reset("step")
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         layout = self.task.action
         if a.shape != (layout.dim,):
@@ -391,20 +527,28 @@ class NominalTaskEnv(gym.Env):
             raise ValueError("action contains NaN or inf; pass finite numbers in [-1, 1] "
                              "(values outside are clipped)")
         a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip costs 5x more on 6 numbers
-        ee = self.robot.ee_pose()
-        rot = F.pose_matrix(ee)[:3, :3]
-        twist = np.concatenate((rot @ (a[:3] * self._scale[:3]),
-                                rot @ (a[3:6] * self._scale[3:])))
-        nom = self.nominal
-        if self.action_mode == "residual" and self._t < len(nom):
-            twist = twist + nom.command_twists[self._t]
-        self.command_pose = integrate(self.command_pose, twist, self.dt)
-        self._command_twist = twist
-        self.robot.set_target(self.command_pose, twist)
-        if layout.gripper:
-            self.robot.command_gripper(0.5 * (a[6] + 1.0) * self.robot.max_opening)
+        residual = self.action_mode == "residual" and self._t < len(self.nominal)
+        per, scale = layout.per_arm, self._scale
+        poses, twists = [], []
+        for i, (arm, command) in enumerate(zip(self._arms, self._rows(self.command_pose),
+                                               strict=True)):
+            ai = a[i * per:(i + 1) * per]  # this arm's twist (and gripper), in its ee frame
+            rot = F.pose_matrix(arm.ee_pose())[:3, :3]
+            twist = np.concatenate((rot @ (ai[:3] * scale[:3]), rot @ (ai[3:6] * scale[3:])))
+            if residual:
+                twist = twist + self._nom_arms[i].command_twists[self._t]
+            pose = integrate(command, twist, self.dt)
+            arm.set_target(pose, twist)
+            if layout.gripper:
+                arm.command_gripper(0.5 * (ai[6] + 1.0) * arm.max_opening)
+            poses.append(pose)
+            twists.append(twist)
+        if len(poses) == 1:
+            self.command_pose, self._command_twist = poses[0], twists[0]
+        else:
+            self.command_pose, self._command_twist = np.stack(poses), np.stack(twists)
         self.robot.update_model()
-        control = np.zeros(7)
+        control = np.zeros(7 * len(self._arms))
         for _ in range(self.physics.substeps):
             control = self.robot.apply_torques()
             self.world.step()
@@ -417,20 +561,27 @@ class NominalTaskEnv(gym.Env):
     # -- observation and reward -----------------------------------------------------------
     def _observe(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
         q, qd = self.robot.joint_state()
-        ee = self.robot.ee_pose()
-        te = F.pose_matrix(ee)
-        te_inv = F.inverse(te)
+        arms = len(self._arms)
+        ees = [arm.ee_pose() for arm in self._arms]
+        tes = [F.pose_matrix(ee) for ee in ees]
+        te_invs = [F.inverse(t) for t in tes]
+        # The manipuland, goal and clouds are seen from the first arm's end effector.
+        te, te_inv = tes[0], te_invs[0]
         tm = F.pose_matrix(self._manipuland_pose())
         k_star = F.progress_point(tm, self._nom_clouds, self.keypoints)
         ev = self._evaluate()
         ev["k_star"] = k_star
-        ev["ee_position"] = ee[:3]
+        ev["ee_position"] = ees[0][:3] if arms == 1 else np.stack([ee[:3] for ee in ees])
         keys = self.feature_keys
         nom_len = len(self.nominal)
         win = F.window(k_star, nom_len, self.fcfg.n_past, self.fcfg.n_future)
-        # One batched rotation-vector call for every relative transform.
-        rel = [te_inv @ tm, te_inv @ self._goal_t, te_inv @ F.pose_matrix(self.command_pose)]
-        rel.extend(te_inv @ self._nom_te[win])
+        # One batched rotation-vector call for every relative transform: manipuland, goal,
+        # each arm's set-point, then each arm's window of nominal poses.
+        rel = [te_inv @ tm, te_inv @ self._goal_t]
+        rel.extend(inv @ F.pose_matrix(c) for inv, c in
+                   zip(te_invs, self._rows(self.command_pose), strict=True))
+        for inv, nom_te in zip(te_invs, self._nom_te, strict=True):
+            rel.extend(inv @ nom_te[win])
         vec = F.vectorize(np.stack(rel))
         out: dict[str, np.ndarray] = {}
         if "robot_config" in keys:
@@ -444,7 +595,9 @@ class NominalTaskEnv(gym.Env):
         if "nominal_command" in keys:
             out["nominal_command"] = self._nom_command_vec[win]
         if "nominal_pose_difference" in keys:
-            out["nominal_pose_difference"] = vec[3:]
+            w = len(win)
+            out["nominal_pose_difference"] = (
+                vec[2 + arms:].reshape(arms, w, 6).transpose(1, 0, 2).reshape(w, 6 * arms))
         if "pc_difference" in keys:
             current = self.keypoints @ tm[:3, :3].T + tm[:3, 3]
             out["pc_difference"] = (self._nom_clouds[win] - current[None]) @ te[:3, :3]
@@ -452,10 +605,11 @@ class NominalTaskEnv(gym.Env):
             out["contact_pc"] = self.nominal.contact_points[win]
             out["contact_mask"] = self.nominal.contact_mask[win]
         if "nominal_wrench" in keys:
-            out["nominal_wrench"] = self.nominal.wrenches[win].reshape(len(win), 18)
-            out["command_residual"] = vec[2]
+            out["nominal_wrench"] = self.nominal.wrenches[win].reshape(len(win), 18 * arms)
+            out["command_residual"] = vec[2:2 + arms].reshape(6 * arms)
         if "critic" in keys:
-            out["critic"] = np.concatenate((q, vec[0], vec[1], qd, self.robot.ee_twist()))
+            out["critic"] = np.concatenate((q, vec[0], vec[1], qd,
+                                            *[arm.ee_twist() for arm in self._arms]))
         return {k: np.asarray(out[k], dtype=np.float32) for k in keys}, ev
 
     def _reward(self, ev: dict[str, Any]) -> tuple[float, dict[str, float]]:
@@ -463,9 +617,11 @@ class NominalTaskEnv(gym.Env):
         control = -w.control * float(self._last_control @ self._last_control)
         track = 0.0
         if w.track:
-            ref = self.nominal.ee_poses[ev["k_star"], :3]
-            track = -w.track * max(float(np.linalg.norm(ev["ee_position"] - ref)) - w.d_track,
-                                   0.0)
+            k = ev["k_star"]
+            excess = 0.0  # summed over the arms
+            for nom, pos in zip(self._nom_arms, self._rows(ev["ee_position"]), strict=True):
+                excess += max(float(np.linalg.norm(pos - nom.ee_poses[k, :3])) - w.d_track, 0.0)
+            track = -w.track * excess
         task = self._task_reward(ev)
         terms = {"reward_control": control, "reward_track": track, "reward_task": task}
         scale, drop = 1.0, False
@@ -496,6 +652,7 @@ class NominalTaskEnv(gym.Env):
         The pybullet snapshot is freed when the returned state is garbage
         collected, so saving a state every step does not grow the client.
         """
+        self._require_reset("get_state")
         sim = self.world.save()
         state = EnvState(self._episode, sim, self._t, self.command_pose.copy(),
                          self._command_twist.copy(), self._last_control.copy(),
@@ -514,7 +671,9 @@ class NominalTaskEnv(gym.Env):
         self._command_twist = state.command_twist.copy()
         self._last_control = state.last_control.copy()
         self._restore_extras(state.extras)
-        self.robot.set_target(self.command_pose, self._command_twist)
+        for arm, pose, twist in zip(self._arms, self._rows(self.command_pose),
+                                    self._rows(self._command_twist), strict=True):
+            arm.set_target(pose, twist)
 
     def _state_extras(self) -> dict[str, Any]:
         return {"invalid": self._invalid}
@@ -538,10 +697,13 @@ __all__ = [
     "EnvState",
     "EpisodeSetup",
     "FeatureConfig",
+    "MultiArmNominal",
     "NominalTaskEnv",
     "RewardWeights",
     "StepInfo",
+    "arm_nominal",
     "integrate",
+    "nominal_arms",
     "resolve_features",
     "twist_between",
 ]

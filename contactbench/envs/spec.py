@@ -26,12 +26,16 @@ class ActionLayout:
 
     The action is the concatenation, per arm, of a 6-D end-effector twist
     (linear then angular, in that arm's end-effector frame) and, when
-    ``gripper`` is set, one gripper command in [-1, 1] (closed to open).
+    ``gripper`` is set, one gripper command in [-1, 1] (closed to open):
+    ``dim = arms * (6 + gripper)``. Two arms are the left arm's block, then
+    the right arm's (the order of
+    :data:`~contactbench.envs.sim.bimanual.BIMANUAL_LAYOUT`).
 
     Attributes
     ----------
     arms
-        1 (one arm) or 2 (bimanual).
+        1 (the Panda) or 2 (the bimanual robot,
+        :class:`~contactbench.envs.sim.bimanual.Bimanual`).
     gripper
         One gripper command per arm after its twist.
     """
@@ -40,8 +44,12 @@ class ActionLayout:
     gripper: bool = False
 
     def __post_init__(self) -> None:
-        if self.arms not in (1, 2):
-            raise ValueError(f"an action layout has 1 or 2 arms; got {self.arms}")
+        if (not isinstance(self.arms, int) or isinstance(self.arms, bool)
+                or self.arms not in (1, 2)):
+            raise ValueError(f"an action layout has arms=1 (one Panda) or arms=2 (the bimanual "
+                             f"robot); got arms={self.arms!r}")
+        if not isinstance(self.gripper, bool):
+            raise ValueError(f"gripper is True or False; got {self.gripper!r}")
 
     @property
     def per_arm(self) -> int:
@@ -95,9 +103,12 @@ def table_7_1_features(dof: int, arms: int = 1) -> tuple[FeatureSpec, ...]:
     Parameters
     ----------
     dof
-        Joint positions in ``robot_config`` (all arms and fingers).
+        Joint positions in ``robot_config`` (all arms and fingers: 9 for the
+        Panda, 18 for the bimanual robot).
     arms
-        End effectors: commands, twists and wrist wrenches are per arm.
+        End effectors: commands, twists and wrenches are per arm, one block
+        per arm in the action's order; the manipuland, goal and point-cloud
+        features stay one, seen from the first arm's end effector.
     """
     a6 = 6 * arms
     return (

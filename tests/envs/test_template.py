@@ -5,6 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+from gymnasium.error import ResetNeeded
 
 from contactbench.envs.tasks._template import register_template
 
@@ -32,3 +33,13 @@ def test_template_fails_without_the_nominal():
         _, _, _, _, info = env.step(np.zeros(7))
     env.close()
     assert not info["success"]
+
+
+def test_step_before_reset_says_to_call_reset():
+    env = gym.make(register_template(), disable_env_checker=True).unwrapped
+    with pytest.raises(ResetNeeded, match=r"PushCubeEnv\.step\(\) before reset\(\): call "
+                                          r"reset\(\) first"):
+        env.step(np.zeros(7))
+    env.reset(seed=0)
+    env.step(np.zeros(7))  # fine once reset
+    env.close()

@@ -204,6 +204,14 @@ class Panda:
         self.finger_target = 0.0
         self.last_torque = np.zeros(7)
 
+    @property
+    def arms(self) -> tuple[Panda]:
+        """The arms an env dispatches twists to: this one.
+
+        Two arms: :class:`~contactbench.envs.sim.bimanual.Bimanual`.
+        """
+        return (self,)
+
     def link(self, name: str) -> Link:
         """A named part (:data:`LINKS`) for the backend's queries."""
         try:

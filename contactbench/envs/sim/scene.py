@@ -8,6 +8,8 @@ then depends on its seed only, not on the episodes before it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from contactbench.envs.sim.backend import Body, Link, Shape, SimBackend, StateHandle
 
 TABLE_SHAPE = Shape("box", (1.4, 1.2, 0.05), (0.2, 0.0, -0.025))
@@ -15,10 +17,16 @@ TABLE_SHAPE = Shape("box", (1.4, 1.2, 0.05), (0.2, 0.0, -0.025))
 TABLE_RGBA = (0.8, 0.75, 0.65, 1)
 
 
-def add_table(world: SimBackend, robot_base: Link, friction: float | None = None) -> Body:
-    """The table; the robot's first link, which sits in it, does not collide with it."""
+def add_table(world: SimBackend, robot_base: Link | Sequence[Link],
+              friction: float | None = None) -> Body:
+    """The table; the robot's first link, which sits in it, does not collide with it.
+
+    ``robot_base`` is that link, or one per arm (e.g. ``[arm.link("link1") for arm in
+    robot.arms]``).
+    """
     table = world.add_compound([TABLE_SHAPE], rgba=TABLE_RGBA)
-    world.set_collision(robot_base, table, False)
+    for link in (robot_base,) if isinstance(robot_base, Link) else robot_base:
+        world.set_collision(link, table, False)
     if friction is not None:
         world.set_friction(table, friction)
     return table
