@@ -81,15 +81,15 @@ def cone_edges(d: int, planar: bool) -> np.ndarray:
 
 
 def slot_bucket(needed: int) -> int:
-    """Slots per knot for ``needed`` index points: 4, 6, 8, 12, 16, 24, ... (x1.5 steps).
+    """Slots per knot for ``needed`` index points: 4, 6, 8, 12, 16, 24, 32, ...
 
-    Coarse enough that an index set growing over the outer iterations reuses
-    a structure (about 3 builds per run), fine enough that the unused slots
+    Powers of two and 1.5 times them: an index set growing over the outer
+    iterations reuses a structure (a few builds per run), and unused slots
     stay under a third of the total.
     """
     s = 4
     while s < needed:
-        s = s * 3 // 2 if s % 2 == 0 else s + 1
+        s = s * 3 // 2 if s & (s - 1) == 0 else s * 4 // 3
     return s
 
 
