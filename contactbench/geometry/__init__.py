@@ -4,7 +4,7 @@ Knows nothing of planners, environments or policies: they build on it, never the
 """
 
 from contactbench.geometry.assets import asset_spec, get_mesh, list_assets
-from contactbench.geometry.mesh import MeshError, as_watertight, load_mesh
+from contactbench.geometry.mesh import MeshError, as_surface, as_watertight, load_mesh
 from contactbench.geometry.pointcloud import PointCloud, farthest_point_sampling, surface_points
 from contactbench.geometry.queries import (
     ClosestPoints,
@@ -19,6 +19,7 @@ __all__ = [
     "MeshError",
     "PointCloud",
     "SDFGrid",
+    "as_surface",
     "as_watertight",
     "asset_spec",
     "build_sdf",

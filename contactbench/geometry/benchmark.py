@@ -1,8 +1,11 @@
-"""Geometry-core benchmark: speed against in-run references, and SDF accuracy per asset.
+"""Geometry-core benchmark: speed against in-run references, and SDF accuracy.
 
 Every speed figure is paired with a reference implementation timed in the
 same run (scipy's ``map_coordinates``, trimesh's exact signed distance, a
 numpy brute-force oracle) so that the ratio, not the machine, is the result.
+SDF accuracy is measured per asset (:func:`asset_table`) and for open
+surfaces made by deleting the underside of closed meshes
+(:func:`open_surface_accuracy`), against the exact distance to the closed mesh.
 """
 
 from __future__ import annotations
@@ -15,7 +18,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import trimesh
 
-from contactbench.geometry.assets import asset_spec, get_mesh, list_assets
+from contactbench.geometry import repair
+from contactbench.geometry.assets import asset_spec, fractal_heights, get_mesh, list_assets
+from contactbench.geometry.assets.shapes import make_heightfield
+from contactbench.geometry.mesh import MeshError, boolean_union, from_manifold
 from contactbench.geometry.pointcloud import surface_points
 from contactbench.geometry.queries import closest_points, closest_points_disturbed
 from contactbench.geometry.sdf import SDFGrid, build_sdf
@@ -171,6 +177,210 @@ def asset_table(names: Iterable[str] | None = None, *, seed: int = 0,
     return rows
 
 
+# --------------------------------------------------------------------------
+# open surfaces
+# --------------------------------------------------------------------------
+
+def _fine(mesh: trimesh.Trimesh, max_edge: float) -> trimesh.Trimesh:
+    """``mesh`` with every edge at most ``max_edge`` long, as a scan's triangles are."""
+    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge)
+    return trimesh.Trimesh(v, f, process=True)
+
+
+def without_faces(mesh: trimesh.Trimesh, drop: np.ndarray) -> trimesh.Trimesh:
+    """``mesh`` without the faces where ``drop`` (F,) bool is true, as a scan misses them."""
+    out = trimesh.Trimesh(mesh.vertices, mesh.faces[~np.asarray(drop, dtype=bool)],
+                          process=False)
+    out.remove_unreferenced_vertices()
+    return out
+
+
+def without_underside(mesh: trimesh.Trimesh, max_nz: float = -0.5) -> trimesh.Trimesh:
+    """``mesh`` without its faces whose unit normal has z below ``max_nz`` (an open scan)."""
+    return without_faces(mesh, mesh.face_normals[:, 2] < max_nz)
+
+
+def open_table_scan(seed: int = 0) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """A table (closed) and its scan with open undersides and a ragged scan boundary.
+
+    The table: a 0.8 x 0.5 x 0.04 m top at z = 0.71..0.75 on four 50 mm
+    legs, edges at most 30 mm. The scan misses every face facing down (the
+    top's underside, the feet) and, at random, half the side faces of the
+    top's lower half, so its boundary is ragged and pinched, as a scan's
+    is: about 1,000 open edges, and no exact repair stage closes it.
+    """
+    sx, sy, t, h, leg = 0.8, 0.5, 0.04, 0.75, 0.05
+    parts = [trimesh.creation.box(extents=(sx, sy, t)).apply_translation((0, 0, h - t / 2))]
+    for x in (-1, 1):
+        for y in (-1, 1):
+            # Legs reach 1 mm into the top so the union fuses them.
+            parts.append(trimesh.creation.box(extents=(leg, leg, h - t + 1e-3))
+                         .apply_translation((x * (sx / 2 - 2 * leg), y * (sy / 2 - 2 * leg),
+                                             (h - t + 1e-3) / 2)))
+    table = _fine(boolean_union(parts), 0.03)
+    n, c = table.face_normals, table.triangles_center
+    rng = np.random.default_rng(seed)
+    ragged = ((np.abs(n[:, 2]) < 0.1) & (c[:, 2] > h - t) & (c[:, 2] < h - t / 2)
+              & (rng.random(len(c)) < 0.5))
+    return table, without_faces(table, (n[:, 2] < -0.5) | ragged)
+
+
+def open_shelf_scan() -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """The ``shelf`` asset (18 mm boards) and its scan without undersides and back face.
+
+    Thin boards with their undersides missing: no sign can be read from the
+    scan (the board and the air under it look the same), so the
+    winding-number sign is refused (see ``build_sdf``).
+    """
+    from contactbench.geometry.assets import make_shelf
+
+    shelf = _fine(make_shelf(), 0.03)
+    n, c = shelf.face_normals, shelf.triangles_center
+    back = (n[:, 1] > 0.5) & np.isclose(c[:, 1], shelf.bounds[1, 1])
+    return shelf, without_faces(shelf, (n[:, 2] < -0.5) | back)
+
+
+def open_scan_cases() -> dict[str, tuple[trimesh.Trimesh, trimesh.Trimesh, float]]:
+    """Closed meshes, their open scans, and the SDF resolution of each.
+
+    ``table_top``: a 0.6 x 0.4 x 0.04 m slab, top face at z = 0, no bottom face.
+    ``table``: :func:`open_table_scan`, a furniture scan.
+    ``bowl_foot``: a hemispherical bowl (outer radius 0.1 m, 20 mm wall, rim
+    at z = 0) missing the faces within 18 degrees of straight down, where
+    it stands.
+    ``bowl``: the same bowl scanned from above: every face facing down (all
+    of the outside) missing, so only the inside and the rim are left.
+    ``bumpy``: a 0.4 x 0.4 m block under a fractal height map (+-10 mm), at
+    least 30 mm thick, no bottom face.
+    ``shelf``: :func:`open_shelf_scan`.
+    Edges are at most 20 mm (10 mm for the bowl) long; resolutions follow
+    STOCS-3D (2 mm below 0.3 m, 5 mm above).
+    """
+    import manifold3d
+
+    slab = _fine(trimesh.creation.box(extents=(0.6, 0.4, 0.04))
+                 .apply_translation((0.0, 0.0, -0.02)), 0.02)
+    ball = manifold3d.Manifold.sphere(0.1, 96)
+    bowl = _fine(from_manifold((ball - manifold3d.Manifold.sphere(0.08, 96))
+                               .trim_by_plane((0.0, 0.0, -1.0), 0.0)), 0.01)
+    bumpy = _fine(make_heightfield(fractal_heights((41, 41), seed=3, amplitude=0.01),
+                                   (0.4, 0.4), thickness=0.03), 0.02)
+    return {"table_top": (slab, without_underside(slab), 5e-3),
+            "table": (*open_table_scan(), 5e-3),
+            "bowl_foot": (bowl, without_underside(bowl, -0.95), 2e-3),
+            "bowl": (bowl, without_underside(bowl, -1e-6), 2e-3),
+            "bumpy": (bumpy, without_underside(bumpy), 5e-3),
+            "shelf": (*open_shelf_scan(), 5e-3)}
+
+
+@dataclass(frozen=True)
+class OpenSurfaceRow:
+    """Accuracy of one SDF of an open scan, against the exact SDF of the closed mesh.
+
+    ``mode``: ``"closed"`` the closed mesh's own grid (interpolation error
+    alone); ``"open"`` the open scan signed by its winding number;
+    ``"open+z"`` the open scan signed by support side +z; ``"remesh"`` the
+    open scan closed by the remesh repair stage, then a closed grid.
+    """
+
+    case: str
+    mode: str
+    resolution_mm: float
+    open_edges: int
+    probes: int
+    build_s: float
+    max_err_mm: float
+    rms_err_mm: float
+    max_err_above_mm: float
+    sign_agreement: float
+    refused: str = ""
+
+
+def open_surface_accuracy(cases: Iterable[str] | None = None, *, probes: int = 3000,
+                          band: tuple[float, float] = (-0.01, 0.02), seed: int = 0,
+                          remesh: bool = True,
+                          progress: Callable[[str], None] | None = None) -> list[OpenSurfaceRow]:
+    """SDFs of open scans (closed meshes without their undersides) against the closed SDF.
+
+    Probes are where a planner uses an environment SDF: points on the
+    upward-facing kept surface (unit normal z > 0.3) moved along the normal
+    by a uniform offset in ``band`` (metres: 10 mm into the solid to 20 mm
+    above it). The reference is trimesh's exact signed distance to the
+    closed mesh. Sign agreement counts probes at least 1 mm from the
+    closed surface; ``max_err_above`` is over probes outside the solid.
+
+    Parameters
+    ----------
+    cases
+        Names from :func:`open_scan_cases` (default all).
+    probes
+        Probe points per case.
+    band
+        (2,) lower and upper normal offset of the probes, metres.
+    seed
+        Seed of the probe sampling.
+    remesh
+        Also measure the remesh stage's closed mesh (about 10 s per case).
+    progress
+        Called with ``"case/mode"`` before each build.
+
+    Returns
+    -------
+    list of OpenSurfaceRow
+        One per case and mode.
+    """
+    from contactbench.geometry.sdf import build_sdf
+
+    all_cases = open_scan_cases()
+    names = list(all_cases) if cases is None else list(cases)
+    unknown = [n for n in names if n not in all_cases]
+    if unknown:
+        raise ValueError(f"unknown open-scan cases {unknown}; pass names from {list(all_cases)}")
+    rows = []
+    for name in names:
+        closed, scan, res = all_cases[name]
+        rng = np.random.default_rng(seed)
+        up = np.flatnonzero(scan.face_normals[:, 2] > 0.3)
+        top = trimesh.Trimesh(scan.vertices, scan.faces[up], process=False)
+        pts, face = trimesh.sample.sample_surface(top, probes, seed=seed)
+        probe = pts + top.face_normals[face] * rng.uniform(*band, (len(pts), 1))
+        exact = -trimesh.proximity.signed_distance(closed, probe)  # trimesh: positive inside
+        builds: list[tuple[str, Callable[[], SDFGrid]]] = [
+            ("closed", lambda c=closed, r=res: build_sdf(c, r, surface="closed", padding=0.03,
+                                                         cache=False)),
+            ("open", lambda s=scan, r=res: build_sdf(s, r, surface="open", padding=0.03,
+                                                     cache=False)),
+            ("open+z", lambda s=scan, r=res: build_sdf(s, r, surface="open", support_side="+z",
+                                                       padding=0.03, cache=False))]
+        if remesh:
+            builds.append(("remesh", lambda s=scan, r=res: build_sdf(
+                repair.close(repair.remesh(s, repair._REMESH_CELLS)), r, surface="closed",
+                padding=0.03, cache=False)))
+        for mode, build in builds:
+            if progress is not None:
+                progress(f"{name}/{mode}")
+            t0 = time.perf_counter()
+            try:
+                sdf = build()
+            except MeshError as e:
+                nan = float("nan")
+                rows.append(OpenSurfaceRow(name, mode, res * 1e3, repair.edge_defects(scan)[0],
+                                           len(probe), nan, nan, nan, nan, nan, str(e)))
+                continue
+            build_s = time.perf_counter() - t0
+            err = sdf.value(probe) - exact
+            far = np.abs(exact) >= 1e-3
+            rows.append(OpenSurfaceRow(
+                case=name, mode=mode, resolution_mm=res * 1e3,
+                open_edges=repair.edge_defects(scan)[0], probes=len(probe), build_s=build_s,
+                max_err_mm=float(np.abs(err).max() * 1e3),
+                rms_err_mm=float(np.sqrt(np.mean(err**2)) * 1e3),
+                max_err_above_mm=float(np.abs(err[exact >= 0]).max() * 1e3),
+                sign_agreement=float(np.mean(np.sign(sdf.value(probe[far]))
+                                             == np.sign(exact[far])))))
+    return rows
+
+
 def machine_info() -> dict[str, str]:
     import os
 
@@ -179,7 +389,11 @@ def machine_info() -> dict[str, str]:
             "cpus": str(os.cpu_count())}
 
 
-def as_json(speed: SpeedResult | None, rows: list[AssetRow]) -> dict:
-    return {"machine": machine_info(), "date": time.strftime("%Y-%m-%d"),
-            **(asdict(speed) if speed is not None else {}),
-            "assets": [asdict(r) for r in rows]}
+def as_json(speed: SpeedResult | None, rows: list[AssetRow],
+            open_rows: list[OpenSurfaceRow] | None = None) -> dict:
+    out = {"machine": machine_info(), "date": time.strftime("%Y-%m-%d"),
+           **(asdict(speed) if speed is not None else {}),
+           "assets": [asdict(r) for r in rows]}
+    if open_rows is not None:
+        out["open_surfaces"] = [asdict(r) for r in open_rows]
+    return out

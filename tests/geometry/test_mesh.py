@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from contactbench.geometry import mesh as M
+from contactbench.geometry import repair as R
 from contactbench.geometry.assets import make_cup
 from contactbench.geometry.mesh import (
     MeshError,
@@ -20,7 +20,7 @@ from contactbench.geometry.mesh import (
 @pytest.fixture
 def coarse_remesh(monkeypatch):
     # The default grid (200 cells) takes ~10-20 s; 48 cells keep tests fast.
-    monkeypatch.setattr(M, "_REMESH_CELLS", 48)
+    monkeypatch.setattr(R, "_REMESH_CELLS", 48)
 
 
 def _flat_sheet(n: int = 4) -> trimesh.Trimesh:
@@ -151,7 +151,9 @@ def test_repair_stages(coarse_remesh):
     c = sphere.triangles_center
     patch = _without(sphere, ~((c[:, 2] > 0.5) & (c[:, 0] > 0)))
     with pytest.raises(MeshError, match=r"^patch: .*not watertight and could not be repaired "
-                       r"\(merge: .*; fins: .*; caps: .*; remesh: .*\); pass a closed mesh"):
+                       r"\(merge: 40 open edges remain; fins: no fin faces to remove; caps: "
+                       r"holes not planar .*; remesh: .*\); pass allow_open=True .*close it in "
+                       r"a mesh editor"):
         as_watertight(patch, name="patch")
 
 

@@ -186,6 +186,10 @@ def test_bad_inputs_raise_helpful_errors(sphere_sdf):
 def test_non_watertight_mesh_is_rejected():
     sheet = trimesh.Trimesh(vertices=[[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]],
                             faces=[[0, 1, 2], [1, 3, 2]])
-    with pytest.raises(MeshError, match="not watertight"):
+    with pytest.raises(MeshError, match=r"not watertight.*surface=.open. and a support_side"):
+        build_sdf(sheet, 0.1, surface="closed", cache=False)
+    # auto takes it as an open surface, which a one-sided sheet cannot sign alone.
+    with pytest.raises(MeshError, match=r"encloses no corner.*pass surface=.open. with "
+                       "support_side"):
         build_sdf(sheet, 0.1, cache=False)
     assert issubclass(MeshError, ValueError)

@@ -2,7 +2,10 @@
 
 Every mesh returned here is a :class:`trimesh.Trimesh` in metres, watertight,
 with outward normals (``mesh.volume > 0``), and has passed through
-:func:`contactbench.geometry.mesh.as_watertight`.
+:func:`contactbench.geometry.mesh.as_watertight`; except that with
+``get_mesh(..., allow_open=True)`` an imported environment scan no exact
+stage closes comes back open (``metadata["repair"] == "open"``, see
+:func:`contactbench.geometry.mesh.as_surface`), for its SDF only.
 
 Names understood by :func:`get_mesh`, tried in this order:
 

@@ -84,7 +84,8 @@ def _unknown_message(name: str) -> str:
             f"path of a mesh file ({', '.join(MESH_SUFFIXES)})")
 
 
-def get_mesh(name: str | Path, *, assets_dir: str | Path | None = None) -> trimesh.Trimesh:
+def get_mesh(name: str | Path, *, assets_dir: str | Path | None = None,
+             allow_open: bool = False) -> trimesh.Trimesh:
     """Resolve a mesh by name (see the module docstring for the name forms).
 
     Parameters
@@ -95,12 +96,18 @@ def get_mesh(name: str | Path, *, assets_dir: str | Path | None = None) -> trime
     assets_dir
         Folder of the STOCS-3D meshes (or its parent); defaults to
         ``$CONTACTBENCH_ASSETS_DIR``. Only ``stocs3d:`` names use it.
+    allow_open
+        For environment scans: an imported mesh that no exact repair stage
+        closes is returned as an open surface (``metadata["repair"] ==
+        "open"``, see :func:`~contactbench.geometry.mesh.as_surface`) for
+        its SDF, instead of raising. Procedural assets are closed anyway.
 
     Returns
     -------
     trimesh.Trimesh
         A fresh copy (callers may mutate it): watertight, outward normals,
-        metres. Imported meshes carry ``metadata["repair"]``.
+        metres (or, with ``allow_open``, possibly an open surface). Imported
+        meshes carry ``metadata["repair"]``.
 
     Raises
     ------
@@ -108,7 +115,7 @@ def get_mesh(name: str | Path, *, assets_dir: str | Path | None = None) -> trime
         Unknown name (the message lists the valid ones), or a ``stocs3d:``
         name without an assets directory.
     MeshError
-        An imported mesh that no repair stage could close.
+        An imported mesh that no repair stage could close (without ``allow_open``).
     """
     key = os.fspath(name)
     if key in ASSETS:
@@ -118,12 +125,12 @@ def get_mesh(name: str | Path, *, assets_dir: str | Path | None = None) -> trime
         if sub not in PYBULLET_MESHES:
             raise ValueError(f"unknown pybullet mesh {sub!r}; pass 'pybullet:<name>' with name "
                              f"in {', '.join(PYBULLET_MESHES)}")
-        return _pybullet_cached(sub).copy()
+        return _pybullet_cached(sub, allow_open).copy()
     if sep and prefix == "stocs3d":
         if sub not in STOCS3D_MESHES:
             raise ValueError(f"unknown STOCS-3D mesh {sub!r}; pass 'stocs3d:<name>' with name "
                              f"in {', '.join(STOCS3D_MESHES)}")
-        return _stocs3d_cached(sub, str(_stocs3d_root(assets_dir))).copy()
+        return _stocs3d_cached(sub, str(_stocs3d_root(assets_dir)), allow_open).copy()
     if Path(key).suffix.lower() in MESH_SUFFIXES or Path(key).is_file():
-        return load_mesh(key)
+        return load_mesh(key, allow_open=allow_open)
     raise ValueError(_unknown_message(key))

@@ -1,4 +1,4 @@
-"""Imported meshes (pybullet_data, STOCS-3D scans), repaired by mesh.as_watertight."""
+"""Imported meshes (pybullet_data, STOCS-3D scans), closed by mesh.as_watertight or as_surface."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from types import MappingProxyType
 import numpy as np
 import trimesh
 
-from contactbench.geometry.mesh import MeshError, as_watertight
+from contactbench.geometry.mesh import MeshError, as_surface, as_watertight
 
 __all__ = ["ASSETS_DIR_ENV", "PYBULLET_MESHES", "STOCS3D_MESHES", "MeshSource"]
 
@@ -66,7 +66,8 @@ STOCS3D_MESHES: Mapping[str, MeshSource] = MappingProxyType({
 })
 
 
-def _load_external(root: Path, entry: MeshSource, name: str) -> trimesh.Trimesh:
+def _load_external(root: Path, entry: MeshSource, name: str,
+                   allow_open: bool = False) -> trimesh.Trimesh:
     path = root / entry.path
     if not path.is_file():
         raise ValueError(f"{name}: {str(path)!r} does not exist; pass assets_dir= (or set "
@@ -77,22 +78,23 @@ def _load_external(root: Path, entry: MeshSource, name: str) -> trimesh.Trimesh:
     tf = np.diag([*entry.scale, 1.0])
     tf[:3, 3] = entry.translation
     raw.apply_transform(tf)
-    return as_watertight(raw, name=name)
+    # An environment scan no exact stage closes stays open (for its SDF only).
+    return as_surface(raw, name=name) if allow_open else as_watertight(raw, name=name)
 
 
 @functools.cache  # unbounded lru_cache
-def _pybullet_cached(sub: str) -> trimesh.Trimesh:
+def _pybullet_cached(sub: str, allow_open: bool = False) -> trimesh.Trimesh:
     try:
         import pybullet_data
     except ImportError as e:  # pragma: no cover - pybullet is a core dependency
         raise ValueError("pybullet: meshes need the pybullet package; pip install pybullet") from e
     return _load_external(Path(pybullet_data.getDataPath()), PYBULLET_MESHES[sub],
-                          f"pybullet:{sub}")
+                          f"pybullet:{sub}", allow_open)
 
 
 @functools.cache  # unbounded lru_cache
-def _stocs3d_cached(sub: str, root: str) -> trimesh.Trimesh:
-    return _load_external(Path(root), STOCS3D_MESHES[sub], f"stocs3d:{sub}")
+def _stocs3d_cached(sub: str, root: str, allow_open: bool = False) -> trimesh.Trimesh:
+    return _load_external(Path(root), STOCS3D_MESHES[sub], f"stocs3d:{sub}", allow_open)
 
 
 def _stocs3d_root(assets_dir: str | Path | None) -> Path:
