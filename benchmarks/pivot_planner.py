@@ -1,4 +1,4 @@
-"""Success rate and time of the Pivot-v0 nominal planner (STOCS, ``plan_pivot``) on sampled contexts.
+"""Success rate and time of the Pivot-v0 nominal planner (STOCS, ``plan_pivot``), sampled.
 
 Per object, ``--n`` problems with the standard mass and friction times
 U[0.8, 1.2] (seeded), each planned with the default attempts; prints the

@@ -13,12 +13,12 @@ from contactbench.geometry.transforms import quat_to_matrix
 from contactbench.planners import sip
 from contactbench.planners.result import PlanStatus
 from contactbench.planners.stocs import (
+    CheckTolerances,
     ManipulatorContact,
     StocsConfig,
     StocsProblem,
     plan,
 )
-from contactbench.planners.stocs import CheckTolerances
 from contactbench.planners.stocs.check import check_trajectory
 
 A = 0.05  # cube edge, m
@@ -288,7 +288,7 @@ def test_padded_structure_solves_the_same_problem(floor_sdf, cube_result):
     from contactbench.planners.stocs import StocsNLP
     from contactbench.planners.stocs.structure import MpccStructure
 
-    prob, res = cube_result
+    prob, _ = cube_result
     index = sip.IndexSet(prob.knots)
     # Four bottom points around the centre, so that the floor can hold the cube.
     pts = prob.cloud.points
@@ -375,5 +375,5 @@ def test_position_bounds_bound_every_knot_and_refuse_a_start_outside(floor_sdf):
     assert res.status is PlanStatus.SUCCESS, res.diagnostics
     pos = res.trajectory.poses[:, :3]
     assert np.all(pos >= box[0] - 1e-3) and np.all(pos <= box[1] + 1e-3)
-    with pytest.raises(ValueError, match="goal position .* outside position_bounds"):
+    with pytest.raises(ValueError, match=r"goal position .* outside position_bounds"):
         _cube_push(floor_sdf, position_bounds=[[-0.01, -0.02, -0.001], [0.01, 0.02, 0.002]])

@@ -8,7 +8,6 @@ the variables, constraints and the first-order SDF model are described in
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,13 +24,13 @@ from contactbench.planners import sip
 from contactbench.planners.stocs.problem import StocsConfig, StocsProblem, StocsTrajectory
 from contactbench.planners.stocs.structure import (
     PAD_SLOT,
-    SLOT_PARAMS,
     Layout,
     MpccStructure,
     cone_edges,
     slot_bucket,
     tangent_basis,
 )
+
 
 class StocsNLP:
     """The exchange problem of STOCS: builds P(Y^k), solves it, measures it.
