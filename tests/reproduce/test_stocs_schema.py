@@ -271,3 +271,53 @@ def test_only_a_fallback_is_a_stand_in(tmp_path):
     obj, _, stand_in = tasks["by_path"].meshes_used()
     assert obj.asset == str(mesh_file) and stand_in is False
     assert tasks["by_path"].build()[1]["stand_in"] is False
+
+
+# -- open environment scans ---------------------------------------------------------------
+
+
+def _open_top(path: Path) -> Path:
+    """A 40 x 40 cm slab, top at z = 0, scanned from above: no bottom, and its side walls
+    end at a wavy rim (3-5 cm down), so no planar cap or small-hole fill closes it."""
+    slab = trimesh.creation.box(extents=[0.4, 0.4, 0.04])
+    slab.apply_translation([0, 0, -0.02])
+    for _ in range(3):
+        slab = slab.subdivide()
+    keep = slab.face_normals[:, 2] > -0.5
+    v = slab.vertices.copy()
+    rim = v[:, 2] < -0.039
+    v[rim, 2] = -0.04 - 0.01 * np.sin(3 * np.arctan2(v[rim, 1], v[rim, 0]))
+    trimesh.Trimesh(v, slab.faces[keep], process=False).export(path)
+    return path
+
+
+def test_an_open_scan_needs_no_field_and_gets_a_winding_number_sdf(tmp_path):
+    env = {"asset": str(_open_top(tmp_path / "slab.obj")), "sdf_resolution_m": 0.005,
+           "bounds": [[-0.1, -0.1, -0.03], [0.1, 0.15, 0.1]]}
+    (task,) = load_tasks(_write(tmp_path, _user_task(environment=env)))
+    prob = task.to_problem()
+    assert prob.env_sdf.surface == "open"
+    above, inside = prob.env_sdf.value(np.array([[0.0, 0.0, 0.01], [0.0, 0.0, -0.01]]))
+    assert above == pytest.approx(0.01, abs=1e-3) and inside == pytest.approx(-0.01, abs=1e-3)
+
+
+def test_a_floor_sheet_with_a_support_side_is_planned_on(tmp_path):
+    from contactbench.planners.result import PlanStatus
+    from contactbench.reproduce.stocs.run import run_task
+
+    sheet = trimesh.Trimesh([[-0.2, -0.2, 0], [0.2, -0.2, 0], [0.2, 0.2, 0], [-0.2, 0.2, 0]],
+                            [[0, 1, 2], [0, 2, 3]], process=False)
+    sheet.export(tmp_path / "floor.obj")
+    env = {"asset": str(tmp_path / "floor.obj"), "sdf_resolution_m": 0.005,
+           "bounds": [[-0.1, -0.1, -0.03], [0.1, 0.15, 0.1]], "surface": "open",
+           "support_side": "+z"}
+    (task,) = load_tasks(_write(tmp_path, _user_task(environment=env, knots=5)))
+    row = run_task(task, time_limit=120)
+    assert row["status"] == str(PlanStatus.SUCCESS), row["diagnostics"]
+    assert row["penetration_m"] <= 1e-3
+
+
+def test_a_support_side_without_an_open_surface_is_refused(tmp_path):
+    env = {"asset": "plane", "sdf_resolution_m": 0.01, "support_side": "+z"}
+    with pytest.raises(ValueError, match='support_side.*surface: "open"'):
+        load_tasks(_write(tmp_path, _user_task(environment=env)))

@@ -48,6 +48,8 @@ SETTLE_MODES: tuple[str, ...] = get_args(SettleMode)
 
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[Vec3, Vec3, Vec3]
+Surface = Literal["auto", "closed", "open"]
+SupportSide = Literal["+x", "-x", "+y", "-y", "+z", "-z"]
 Positive = Annotated[float, Bounds(gt=0)]
 NonNegative = Annotated[float, Bounds(ge=0)]
 Text = Annotated[str, Length(min=1)]
@@ -132,9 +134,10 @@ class MeshRef:
     def needs_assets_dir(self) -> bool:
         return self.asset.startswith("stocs3d:")
 
-    def load(self, assets_dir: Path | None = None) -> trimesh.Trimesh:
-        """The mesh, scaled and placed (a fresh copy)."""
-        mesh = get_mesh(self.asset, assets_dir=assets_dir)
+    def load(self, assets_dir: Path | None = None, allow_open: bool = False,
+             ) -> trimesh.Trimesh:
+        """The mesh, scaled and placed (a fresh copy); ``allow_open``: an open scan stays open."""
+        mesh = get_mesh(self.asset, assets_dir=assets_dir, allow_open=allow_open)
         if self.scale != (1.0, 1.0, 1.0):
             mesh.apply_transform(np.diag([*self.scale, 1.0]))
         if self.linear is not None:
@@ -200,7 +203,11 @@ class EnvironmentSpec:
 
     Mesh fields as in :class:`ObjectSpec`. ``bounds`` is the (2, 3) box
     [[xmin, ymin, zmin], [xmax, ymax, zmax]] the SDF is sampled in (None: the
-    mesh's padded bounds).
+    mesh's padded bounds). ``surface`` and ``support_side`` choose how the
+    SDF is signed (:func:`contactbench.geometry.build_sdf`): ``"auto"``
+    signs a closed (or repairable) mesh as a solid and an open scan by its
+    winding number; ``"open"`` with a ``support_side`` (``"+z"`` for a floor
+    or terrain) by the side objects rest on.
     """
 
     asset: Text
@@ -211,9 +218,14 @@ class EnvironmentSpec:
     resolution_m: Positive | None = None
     fallback: Text | MeshRef | None = None
     bounds: tuple[Vec3, Vec3] | None = None
+    surface: Surface = "auto"
+    support_side: SupportSide | None = None
     mesh: MeshRef = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        if self.support_side is not None and self.surface != "open":
+            raise FieldError("support_side", 'no support_side, or surface: "open" with it '
+                             "(a support side signs an open surface)", self.support_side)
         if self.bounds is not None and not all(
                 hi > lo for lo, hi in zip(*self.bounds, strict=True)):
             raise FieldError("bounds", _BOUNDS_FORM, [list(b) for b in self.bounds])
@@ -494,7 +506,8 @@ class StocsTask:
         root = _assets_root(assets_dir)
         obj_ref, env_ref, stand_in = self.meshes_used(assets_dir)
         obj = obj_ref.load(root if obj_ref.needs_assets_dir else None)
-        env = env_ref.load(root if env_ref.needs_assets_dir else None)
+        env = env_ref.load(root if env_ref.needs_assets_dir else None,
+                           allow_open=self.environment.surface != "closed")
         res = obj_ref.resolution_m or self.object.cloud_resolution_m
         cloud = planar_contour(obj, res) if self.object.planar_contour else surface_points(
             obj, res, seed=0)
@@ -503,7 +516,8 @@ class StocsTask:
                              "y = 0 plane; set object.planar_contour: true")
         bounds = None if self.environment.bounds is None else np.asarray(self.environment.bounds)
         sdf = build_sdf(env, env_ref.resolution_m or self.environment.sdf_resolution_m,
-                        bounds=bounds)
+                        bounds=bounds, surface=self.environment.surface,
+                        support_side=self.environment.support_side)
         com, inertia = self._mass_properties(obj)
         start, goal = np.asarray(self.start, float), np.asarray(self.goal, float)
         if self.settle == "rest":
