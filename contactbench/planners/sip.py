@@ -20,6 +20,7 @@ No planner-specific code belongs here.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -437,6 +438,10 @@ class ExchangeConfig:
     # against 0.14 after 20 iterations, measured); SNOPT, which STOCS-3D uses,
     # stays at a vertex instead.
     stable_index_stop: bool = True
+    # Continue an inner solve that hit its iteration cap when its point raised
+    # the merit, once, instead of repeating the same P_k from the same x_k
+    # (plane koala pivot: six outer iterations with the step rejected).
+    continue_unfinished: bool = True
     # Alg. 4.1 returns INFEASIBLE as soon as P_k is infeasible. IPOPT's
     # verdict is local (a point of least infeasibility, no certificate), and
     # P_k changes with the index set, so by default the loop goes on as
@@ -527,20 +532,25 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
         t_bd = time.perf_counter()
         sol = problem.solve(w_k, cfg.inner_cap(k), left)
         t_sv = time.perf_counter()
-        last_infeasible = sol.infeasible
         if sol.infeasible and cfg.stop_on_infeasible:
             return ExchangeOutcome(PlanStatus.INFEASIBLE, w_k, index, history,
                                    f"inner problem infeasible at outer iteration {k}: "
                                    f"{sol.message}")
-        viol0 = problem.violation(w_k)
-        # grad f . p of eq. 3.6, by a central difference of f along the step.
-        h = 1e-6
-        slope = (problem.objective(problem.interpolate(w_k, sol.w, h))
-                 - problem.objective(problem.interpolate(w_k, sol.w, -h))) / (2 * h)
-        mu = choose_penalty(slope, float(np.sum(viol0)), cfg.penalty_floor)
-        phi0 = merit(problem.objective(w_k), viol0, mu)
-        ls = backtracking(_merit_along(problem, w_k, sol.w, mu), phi0, shrink=cfg.shrink,
-                          max_steps=cfg.max_line_steps)
+        ls = _line_search(problem, w_k, sol.w, cfg)
+        more_s = 0.0
+        if cfg.continue_unfinished and not ls.accepted and not sol.success \
+                and not sol.infeasible and time.perf_counter() - t0 < cfg.time_limit:
+            # The inner solve stopped at its cap short of a solution, and the point
+            # it reached raises the merit: the next outer iteration would re-solve
+            # the same P_k from the same x_k; continue this solve instead.
+            t_more = time.perf_counter()
+            more = problem.solve(sol.w, cfg.inner_cap(k),
+                                 cfg.time_limit - (t_more - t0))
+            more_s = time.perf_counter() - t_more
+            sol = dataclasses.replace(more, iterations=sol.iterations + more.iterations,
+                                      derive_s=sol.derive_s + more.derive_s)
+            ls = _line_search(problem, w_k, sol.w, cfg)
+        last_infeasible = sol.infeasible
         w = problem.interpolate(w_k, sol.w, ls.alpha)
         x, z = problem.unpack(w)
         step_norm = float(ls.alpha * problem.step_norm(w_k, sol.w))
@@ -557,8 +567,10 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
                               inner_iterations=sol.iterations, inner_success=sol.success,
                               alpha=ls.alpha, accepted=ls.accepted, merit=ls.merit,
                               failures=fails, time_s=time.perf_counter() - t0,
-                              oracle_s=t_or - t_it, setup_s=t_bd - t_or, solve_s=t_sv - t_bd,
-                              line_search_s=time.perf_counter() - t_sv, derive_s=sol.derive_s)
+                              oracle_s=t_or - t_it, setup_s=t_bd - t_or,
+                              solve_s=t_sv - t_bd + more_s,
+                              line_search_s=time.perf_counter() - t_sv - more_s,
+                              derive_s=sol.derive_s)
         history.append(rec)
         if progress is not None:
             progress(rec)
@@ -583,6 +595,20 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
                                f"{cfg.max_outer} outer iterations: {last}")
     return ExchangeOutcome(PlanStatus.NOT_CONVERGED, w, index, history,
                            f"not converged in {cfg.max_outer} outer iterations: {last}")
+
+
+def _line_search(problem: ExchangeProblem, w0: np.ndarray, w1: np.ndarray,
+                 cfg: ExchangeConfig) -> LineSearchResult:
+    """Alg. 3.1's backtracking on the merit of eq. 3.6 along w0 -> w1, its penalty from eq. 3.6."""
+    viol0 = problem.violation(w0)
+    # grad f . p of eq. 3.6, by a central difference of f along the step.
+    h = 1e-6
+    slope = (problem.objective(problem.interpolate(w0, w1, h))
+             - problem.objective(problem.interpolate(w0, w1, -h))) / (2 * h)
+    mu = choose_penalty(slope, float(np.sum(viol0)), cfg.penalty_floor)
+    phi0 = merit(problem.objective(w0), viol0, mu)
+    return backtracking(_merit_along(problem, w0, w1, mu), phi0, shrink=cfg.shrink,
+                        max_steps=cfg.max_line_steps)
 
 
 def _merit_along(problem: ExchangeProblem, w0: np.ndarray, w1: np.ndarray,

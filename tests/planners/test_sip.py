@@ -304,3 +304,36 @@ def test_exchange_applies_the_deletion_rule_and_drops_the_deleted_forces():
     oracle.done = False
     kept = sip.exchange(_ForceProblem(), oracle, sip.ExchangeConfig(max_outer=5))
     assert [ids.tolist() for ids in kept.index.ids] == [[1, 2], [3]]
+
+
+class _UnfinishedProblem(_FakeProblem):
+    """An inner solve that stops short (cap reached) at a point that raises the merit.
+
+    f(w) = (w - 2)^2 - 4: from 0 the capped solve stops at -1 (f = 5, every step
+    towards it raises f); solving on from -1 reaches the minimum at 2.
+    """
+
+    def __init__(self):
+        super().__init__(step=0.0)
+        self.starts = []
+
+    def solve(self, w0, max_iter, time_left):
+        self.starts.append(float(w0[0]))
+        done = w0[0] != 0.0
+        return sip.InnerSolution(np.array([2.0 if done else -1.0]), done, False, 5,
+                                 "scripted" if done else "Maximum_Iterations_Exceeded")
+
+    def objective(self, w):
+        return float((w[0] - 2.0) ** 2 - 4.0)
+
+
+def test_an_unfinished_inner_solve_that_raises_the_merit_is_continued():
+    prob = _UnfinishedProblem()
+    out = sip.exchange(prob, _no_new_points, sip.ExchangeConfig(max_outer=1))
+    assert prob.starts == [0.0, -1.0]  # the second solve starts where the first stopped
+    assert out.history[0].accepted and np.array_equal(out.w, [2.0])
+    assert out.history[0].inner_iterations == 10
+    off = _UnfinishedProblem()
+    out = sip.exchange(off, _no_new_points,
+                       sip.ExchangeConfig(max_outer=1, continue_unfinished=False))
+    assert off.starts == [0.0] and not out.history[0].accepted

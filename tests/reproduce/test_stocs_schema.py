@@ -319,5 +319,5 @@ def test_a_floor_sheet_with_a_support_side_is_planned_on(tmp_path):
 
 def test_a_support_side_without_an_open_surface_is_refused(tmp_path):
     env = {"asset": "plane", "sdf_resolution_m": 0.01, "support_side": "+z"}
-    with pytest.raises(ValueError, match='support_side.*surface: "open"'):
+    with pytest.raises(ValueError, match=r'support_side.*surface: "open"'):
         load_tasks(_write(tmp_path, _user_task(environment=env)))
