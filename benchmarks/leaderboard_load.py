@@ -1,13 +1,18 @@
 """Leaderboard speed: requests per second under a bounded local load; time to verify a policy.
 
 ``load``: starts ``contactbench leaderboard serve`` as a separate process on
-a fresh SQLite file filled with N synthetic self-reported entries (through
-the API, like any client), then this process (the load generator) keeps C
+a fresh store filled with N synthetic self-reported entries (through the
+API, like any client), then this process (the load generator) keeps C
 requests in flight for D seconds against each endpoint in turn and reports
 requests per second and latency percentiles::
 
     python benchmarks/leaderboard_load.py load --entries 50 --concurrency 8 --duration 10 \\
         --json benchmarks/results/leaderboard_load.json
+
+The store is a fresh SQLite file by default; ``--backend postgresql`` starts
+a throwaway PostgreSQL cluster (Debian's ``postgresql`` binaries, on a Unix
+socket in a temp dir) for the run, and ``--db URL`` uses an existing empty
+database instead.
 
 ``verify``: times one verification of the open-loop policy package on
 Insert-v0 under a protocol (default the real one: 6 conditions x 50
@@ -105,9 +110,25 @@ def cmd_load(args: argparse.Namespace) -> dict[str, Any]:
 
     protocol = get_protocol(args.protocol)
     tmp = Path(tempfile.mkdtemp(prefix="cb-lb-bench-"))
-    db_url = f"sqlite:///{tmp / 'bench.db'}"
+    cluster = None
+    if args.db:
+        db_url = args.db
+    elif args.backend == "postgresql":
+        import pg_cluster
+
+        # Its own temp dir: under root the cluster runs as postgres, which must reach it.
+        cluster = Path(tempfile.mkdtemp(prefix="cb-lb-bench-pg-"))
+        db_url = pg_cluster.start(cluster)
+    else:
+        db_url = f"sqlite:///{tmp / 'bench.db'}"
+    backend = db_url.split(":", 1)[0]
     port = free_port()
-    server = start_server(db_url, port, protocol.version)
+    try:
+        server = start_server(db_url, port, protocol.version)
+    except BaseException:
+        if cluster is not None:
+            pg_cluster.stop(cluster)
+        raise
     url = f"http://127.0.0.1:{port}"
     n = protocol.env(INSERT).episodes_per_condition
     rng_rates = [[((i * 7 + c * 3) % (n + 1)) / n for c in range(6)] for i in range(args.entries)]
@@ -146,9 +167,14 @@ def cmd_load(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         server.terminate()
         server.wait(timeout=10)
+        if cluster is not None:
+            pg_cluster.stop(cluster)
+    store = "SQLite (WAL)" if backend.startswith("sqlite") else \
+        "PostgreSQL (Unix socket)" if backend.startswith("postgresql") else backend
     return {"kind": "load", "protocol": protocol.version, "entries": args.entries,
             "concurrency": args.concurrency, "duration_s": args.duration, "results": out,
-            "server": "uvicorn, 1 process, SQLite (WAL)", "machine": machine()}
+            "backend": backend, "server": f"uvicorn, 1 process, {store}",
+            "machine": machine()}
 
 
 def cmd_verify(args: argparse.Namespace) -> dict[str, Any]:
@@ -190,6 +216,9 @@ def main() -> None:
     load.add_argument("--concurrency", type=int, default=8)
     load.add_argument("--duration", type=float, default=10.0)
     load.add_argument("--protocol", default="1")
+    load.add_argument("--backend", choices=("sqlite", "postgresql"), default="sqlite",
+                      help="store: a fresh SQLite file, or a throwaway PostgreSQL cluster")
+    load.add_argument("--db", help="an existing empty database's SQLAlchemy URL instead")
     load.add_argument("--json", type=Path)
     ver = sub.add_parser("verify", help="time one verification of the open-loop package")
     ver.add_argument("--env", default="contactbench/Insert-v0")

@@ -126,6 +126,11 @@ def serve(
     = None,
     memory_mb: Annotated[int, typer.Option(min=256, help="Verified policies' memory limit.")]
     = 4096,
+    verify_workers: Annotated[int, typer.Option(
+        min=1, help="Verifications run at once (a worker process each).")] = 1,
+    allow_unsandboxed: Annotated[bool, typer.Option(
+        "--allow-unsandboxed", help="Where bubblewrap cannot run, verify uploads without the "
+        "sandbox (trusted uploaders only); by default they are refused.")] = False,
 ) -> None:
     """Run the leaderboard web app (pages, JSON API, upload forms)."""
     from contactbench.leaderboard.verify import SandboxLimits
@@ -137,7 +142,8 @@ def serve(
 
     try:
         app = create_app(db, protocols=tuple(protocol or ("1",)),
-                         verify_limits=SandboxLimits(memory_mb=memory_mb))
+                         verify_limits=SandboxLimits(memory_mb=memory_mb),
+                         verify_workers=verify_workers, allow_unsandboxed=allow_unsandboxed)
     except ValueError as exc:
         fail(str(exc))
     if host not in ("127.0.0.1", "localhost", "::1"):
@@ -204,10 +210,18 @@ def verify(
     step_timeout: Annotated[float, typer.Option(min=0.1, help="Seconds per act() (--db).")]
     = 10.0,
     wait: Annotated[bool, typer.Option(help="With --server: wait for the score.")] = True,
+    allow_unsandboxed: Annotated[bool, typer.Option(
+        "--allow-unsandboxed", help="With --db, where bubblewrap cannot run: evaluate the "
+        "package without the sandbox (only a package you trust).")] = False,
     server: _Server = None,
     db: _Db = None,
 ) -> None:
-    """Have the leaderboard evaluate a policy package on its hidden seeds (verified entry)."""
+    """Have the leaderboard evaluate a policy package on its hidden seeds (verified entry).
+
+    With --db the policy runs in the bubblewrap sandbox (no network, only its
+    package and the Python environment visible); where that cannot run the
+    command refuses, unless --allow-unsandboxed.
+    """
     _target(server, db)
     if not (policy_dir / "policy.json").is_file():
         fail(f"{policy_dir} is not a policy package: it has no policy.json")
@@ -221,8 +235,23 @@ def verify(
         finish_verified,
         start_verified,
     )
-    from contactbench.leaderboard.verify import SandboxLimits, verify_policy
+    from contactbench.leaderboard.verify import (
+        SandboxLimits,
+        SandboxUnavailable,
+        require_sandbox,
+        verify_policy,
+    )
 
+    limits = SandboxLimits(memory_mb=memory_mb, step_timeout_s=step_timeout)
+    try:
+        require_sandbox(limits)
+    except SandboxUnavailable as exc:
+        if not allow_unsandboxed:
+            fail(str(exc))
+        console.print(f"[yellow]warning:[/yellow] {exc}; evaluating WITHOUT the sandbox, as "
+                      "--allow-unsandboxed asks", markup=True, highlight=False)
+        limits = SandboxLimits(memory_mb=memory_mb, step_timeout_s=step_timeout,
+                               isolation="none")
     version = protocol or "1"
     try:
         store = Store(db)
@@ -234,12 +263,13 @@ def verify(
                                          protocol_version=version)
     except ValueError as exc:
         fail(str(exc) if isinstance(exc, SubmissionError) else f"{exc}")
-    limits = SandboxLimits(memory_mb=memory_mb, step_timeout_s=step_timeout)
     with _progress_bar() as bar:
         total = proto.env(env_id).episodes_per_condition * len(proto.conditions)
         task = bar.add_task(f"verify {method} on {env_id}", total=total, ok=0)
-        outcome = verify_policy(policy_dir, env_id, proto, store.secret(), limits=limits,
-                                progress=lambda d, _t, ok: bar.update(task, completed=d, ok=ok))
+        with store.vouching([entry_id]):
+            outcome = verify_policy(policy_dir, env_id, proto, store.secret(), limits=limits,
+                                    progress=lambda d, _t, ok: bar.update(task, completed=d,
+                                                                          ok=ok))
     finish_verified(store, entry_id, proto, outcome)
     console.print(f"verification took {outcome.wall_s:.1f} s for {outcome.episodes} episodes")
     _print_entry(_ranked(store, env_id, proto.version, entry_id), db)

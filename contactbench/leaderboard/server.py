@@ -11,7 +11,9 @@ serve`` runs it with uvicorn on 127.0.0.1. Routes:
   :mod:`contactbench.leaderboard.submissions`), 201 on success;
 - ``POST /api/verifications``: a zipped policy package (multipart fields
   ``package``, ``env``, ``method``, ``url``), 202; it is evaluated in a
-  background worker process on the hidden seeds;
+  background worker process on the hidden seeds, the policy in the
+  bubblewrap sandbox of :mod:`~contactbench.leaderboard.verify` (503 where
+  the sandbox cannot run, unless the app allows unsandboxed verification);
 - ``POST /submit`` and ``POST /verify``: the HTML forms of the same two;
 - ``GET /api/protocols``: the public protocols (conditions, dev seeds).
 
@@ -24,6 +26,8 @@ from __future__ import annotations
 
 import io
 import json
+import logging
+import os
 import shutil
 import tempfile
 import threading
@@ -31,6 +35,7 @@ from collections import OrderedDict
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import asynccontextmanager
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +53,14 @@ from contactbench.leaderboard.submissions import (
     start_verified,
     submit_self_reported,
 )
-from contactbench.leaderboard.verify import SandboxLimits, VerifyOutcome, run_worker
+from contactbench.leaderboard.verify import (
+    SandboxLimits,
+    VerifyOutcome,
+    run_worker,
+    sandbox_problem,
+)
+
+log = logging.getLogger("contactbench.leaderboard")
 
 MAX_JSON_BYTES = 4 << 20
 MAX_PACKAGE_BYTES = 64 << 20
@@ -123,6 +135,45 @@ class BodyLimitMiddleware:
         await send({"type": "http.response.body", "body": body})
 
 
+# -- job directories ----------------------------------------------------------------------
+
+JOBS_PREFIX = "cb-leaderboard-jobs-"
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def make_jobs_dir() -> Path:
+    """This process's directory of unpacked uploads, named after its pid."""
+    return Path(tempfile.mkdtemp(prefix=f"{JOBS_PREFIX}{os.getpid()}-"))
+
+
+def sweep_jobs_dirs(tmp: str | Path | None = None) -> int:
+    """Delete the upload directories of servers that died without cleaning up; how many.
+
+    Only directories of this user whose server process is gone; a pid that
+    has been reused keeps its directory (it is swept once that process ends).
+    """
+    n = 0
+    for d in Path(tmp or tempfile.gettempdir()).glob(f"{JOBS_PREFIX}*-*"):
+        pid = d.name[len(JOBS_PREFIX):].split("-", 1)[0]
+        try:
+            mine = d.is_dir() and not d.is_symlink() and d.stat().st_uid == os.geteuid()
+        except OSError:
+            continue
+        if mine and pid.isdigit() and int(pid) != os.getpid() and not _pid_alive(int(pid)):
+            shutil.rmtree(d, ignore_errors=True)
+            n += 1
+    return n
+
+
 # -- the CI plot --------------------------------------------------------------------------
 
 
@@ -167,7 +218,8 @@ def create_app(db_url: str = DEFAULT_DB, *, protocols: Sequence[str] = ("1",),
                store: Store | None = None, max_json_bytes: int = MAX_JSON_BYTES,
                max_package_bytes: int = MAX_PACKAGE_BYTES,
                verify_limits: SandboxLimits | None = None, verify_workers: int = 1,
-               recover_pending: bool = True) -> FastAPI:
+               recover_pending: bool = True, allow_unsandboxed: bool = False,
+               heartbeat_s: float = 10.0, stale_after_s: float = 60.0) -> FastAPI:
     """The leaderboard app.
 
     Parameters
@@ -185,8 +237,22 @@ def create_app(db_url: str = DEFAULT_DB, *, protocols: Sequence[str] = ("1",),
         Verifications run at once (each is a worker process).
     recover_pending
         Mark verifications left pending by a previous run failed ("submit
-        again"). Turn off when several server processes share one database.
+        again"). Turn off when several server processes share one database:
+        their heartbeats then tell a dead server's verifications from live ones.
+    allow_unsandboxed
+        Where the bubblewrap sandbox cannot run, verify packages without it
+        (the limits only) instead of refusing every upload with a 503. For
+        an operator who trusts every uploader.
+    heartbeat_s, stale_after_s
+        While the app runs, every ``heartbeat_s`` it vouches for the
+        verifications it has queued or running, and marks failed any pending
+        verification no server has vouched for in ``stale_after_s`` (its
+        server died), so none stays pending for ever, whether or not that
+        server restarts and however many servers share the database.
     """
+    if not (0 < heartbeat_s and stale_after_s >= 2 * heartbeat_s):
+        raise ValueError(f"need 0 < heartbeat_s and stale_after_s >= 2 * heartbeat_s; got "
+                         f"{heartbeat_s} and {stale_after_s}")
     accepted = tuple(protocols)
     if not accepted:
         raise ValueError("pass at least one protocol version, e.g. ('1',)")
@@ -199,9 +265,39 @@ def create_app(db_url: str = DEFAULT_DB, *, protocols: Sequence[str] = ("1",),
         db.fail_pending("interrupted: the leaderboard restarted during this verification; "
                         "submit the package again")
     limits = verify_limits or SandboxLimits()
+    verify_refusal: str | None = None
+    if limits.isolation == "bwrap":
+        problem = sandbox_problem(limits)
+        if problem is not None and allow_unsandboxed:
+            log.warning("the policy sandbox cannot run here (%s); verifying packages WITHOUT "
+                        "it, as --allow-unsandboxed asks", problem)
+            limits = replace(limits, isolation="none")
+        elif problem is not None:
+            verify_refusal = (f"verified evaluation is off on this leaderboard: the policy "
+                              f"sandbox cannot run on the server ({problem}). The operator can "
+                              "install bubblewrap; self-reported submissions still work")
+            log.warning("%s", verify_refusal)
     pool = ThreadPoolExecutor(max_workers=verify_workers, thread_name_prefix="lb-verify")
     progress: dict[int, tuple[int, int, int]] = {}
-    jobs_dir = Path(tempfile.mkdtemp(prefix="cb-leaderboard-jobs-"))
+    # Pending entries this app has queued or is running (what its heartbeat vouches for).
+    verifying: set[int] = set()
+    verifying_lock = threading.Lock()
+    stop_beat = threading.Event()
+    stale_reason = (f"interrupted: the server running this verification stopped (no heartbeat "
+                    f"for {stale_after_s:g} s); submit the package again")
+
+    def beat() -> None:
+        while not stop_beat.wait(heartbeat_s):
+            try:
+                with verifying_lock:
+                    mine = sorted(verifying)
+                db.heartbeat(mine)
+                db.fail_stale(stale_after_s, stale_reason)
+            except Exception:  # a database hiccup: the next beat tries again
+                log.exception("verification heartbeat failed")
+
+    sweep_jobs_dirs()
+    jobs_dir = make_jobs_dir()
     plot_cache: OrderedDict[Any, bytes] = OrderedDict()
     plot_lock = threading.Lock()
     templates = Environment(loader=PackageLoader("contactbench.leaderboard", "templates"),
@@ -209,13 +305,18 @@ def create_app(db_url: str = DEFAULT_DB, *, protocols: Sequence[str] = ("1",),
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI):
+        beater = threading.Thread(target=beat, name="lb-heartbeat", daemon=True)
+        beater.start()
         yield
+        stop_beat.set()
         pool.shutdown(wait=False, cancel_futures=True)
         shutil.rmtree(jobs_dir, ignore_errors=True)
 
     app = FastAPI(title="contactbench leaderboard", lifespan=lifespan, docs_url="/api/docs",
                   redoc_url=None)
     app.state.store, app.state.protocol, app.state.pool = db, current, pool
+    app.state.verify_limits, app.state.verify_refusal = limits, verify_refusal
+    app.state.verifying = verifying
     app.add_middleware(BodyLimitMiddleware, default=max_json_bytes,
                        per_path={"/api/verifications": max_package_bytes,
                                  "/verify": max_package_bytes})
@@ -367,12 +468,19 @@ def create_app(db_url: str = DEFAULT_DB, *, protocols: Sequence[str] = ("1",),
         try:
             finish_verified(db, entry_id, protocol, outcome)
         except Exception as exc:
-            db.finish_verification(entry_id, failure_reason=f"scoring failed: {exc}"[:2000])
+            try:
+                db.finish_verification(entry_id, failure_reason=f"scoring failed: {exc}"[:2000])
+            except Exception:  # no longer pending (e.g. swept as stale): nothing to record
+                log.exception("could not record the outcome of entry %d", entry_id)
         finally:
             progress.pop(entry_id, None)
+            with verifying_lock:
+                verifying.discard(entry_id)
             shutil.rmtree(workdir, ignore_errors=True)
 
     async def accept_package(form) -> Entry:
+        if verify_refusal is not None:
+            raise SubmissionError(verify_refusal, 503)
         upload = form.get("package")
         if upload is None or not hasattr(upload, "read"):
             raise SubmissionError("attach the zipped policy package as the 'package' file "
@@ -390,6 +498,8 @@ def create_app(db_url: str = DEFAULT_DB, *, protocols: Sequence[str] = ("1",),
         except BaseException:
             shutil.rmtree(workdir, ignore_errors=True)
             raise
+        with verifying_lock:
+            verifying.add(entry_id)
         pool.submit(run_verification, entry_id, protocol, env_id, root, workdir)
         entry = db.get(entry_id)
         assert entry is not None
@@ -476,4 +586,5 @@ def create_app(db_url: str = DEFAULT_DB, *, protocols: Sequence[str] = ("1",),
     return app
 
 
-__all__ = ["BodyLimitMiddleware", "create_app", "plot_png", "unpack_package", "zip_package"]
+__all__ = ["BodyLimitMiddleware", "create_app", "make_jobs_dir", "plot_png", "sweep_jobs_dirs",
+           "unpack_package", "zip_package"]

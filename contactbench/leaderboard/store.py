@@ -14,6 +14,13 @@ lock upgrade. On any database the unique constraints are the last word: a
 race that slips past the check ends in an ``IntegrityError``, reported as
 the same :class:`DuplicateSubmission`.
 
+Crashes: a submission is one transaction, so it is stored whole or not at
+all, and stored before the server answers. A pending verification carries a
+heartbeat (``heartbeat_at``) that the server running it refreshes
+(:meth:`Store.heartbeat`); one whose server died is marked failed, by that
+server's restart (:meth:`Store.fail_pending`) or by any server sharing the
+database once the heartbeat is stale (:meth:`Store.fail_stale`).
+
 The hidden-seed secret lives in ``lb_secrets``, a table no API reads.
 """
 
@@ -23,7 +30,8 @@ import json
 import os
 import secrets as _secrets
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -96,6 +104,9 @@ class SubmissionRow(Base):
     failure_reason: Mapped[str | None] = mapped_column(Text, nullable=True)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     scored_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+    # Refreshed by the server running a pending verification (see Store.heartbeat).
+    heartbeat_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True),
+                                                          nullable=True)
     results: Mapped[list[ResultRow]] = relationship(back_populates="submission",
                                                     cascade="all, delete-orphan")
 
@@ -379,6 +390,7 @@ class Store:
                     per_condition_json=json.dumps(dict(sub.per_condition)),
                     failure_reason=sub.failure_reason, created_at=_now(),
                     scored_at=_now() if sub.status != "pending" else None,
+                    heartbeat_at=_now() if sub.status == "pending" else None,
                     results=[ResultRow(training_seed=r.training_seed, condition=r.condition,
                                        successes=r.successes, valid_episodes=r.valid_episodes,
                                        episodes=r.episodes, doc_json=json.dumps(r.doc))
@@ -422,8 +434,65 @@ class Store:
 
     def fail_pending(self, reason: str) -> int:
         """Mark every pending verification failed (after a restart lost their jobs)."""
+        return self._fail_where(reason, SubmissionRow.status == "pending")
+
+    def heartbeat(self, entry_ids: Sequence[int]) -> int:
+        """Vouch that these pending verifications are still queued or running; how many."""
+        if not entry_ids:
+            return 0
         with Session(self._write) as s, s.begin():
-            rows = s.scalars(select(SubmissionRow).where(SubmissionRow.status == "pending"))
+            rows = s.scalars(select(SubmissionRow).where(
+                SubmissionRow.id.in_(list(entry_ids)), SubmissionRow.status == "pending"))
+            n = 0
+            for row in rows:
+                row.heartbeat_at = _now()
+                n += 1
+            return n
+
+    @contextmanager
+    def vouching(self, entry_ids: Sequence[int], every_s: float = 10.0) -> Iterator[None]:
+        """Heartbeat ``entry_ids`` from a thread every ``every_s`` while the block runs.
+
+        For a verification run outside a server (``leaderboard verify
+        --db``), so that servers sharing the database do not take it for
+        an orphan.
+        """
+        stop = threading.Event()
+
+        def beat() -> None:
+            while not stop.wait(every_s):
+                try:
+                    self.heartbeat(entry_ids)
+                except Exception:  # a database hiccup: the next beat tries again
+                    pass
+
+        thread = threading.Thread(target=beat, name="lb-vouch", daemon=True)
+        thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            thread.join(timeout=every_s + 5)
+
+    def fail_stale(self, older_than_s: float, reason: str) -> int:
+        """Mark failed the pending verifications no server has vouched for lately; how many.
+
+        Parameters
+        ----------
+        older_than_s
+            A pending entry whose heartbeat is older than this (or missing)
+            belongs to a server that died.
+        """
+        from datetime import timedelta
+
+        cutoff = _now() - timedelta(seconds=older_than_s)
+        return self._fail_where(reason, SubmissionRow.status == "pending",
+                                (SubmissionRow.heartbeat_at.is_(None)) |
+                                (SubmissionRow.heartbeat_at < cutoff))
+
+    def _fail_where(self, reason: str, *where) -> int:
+        with Session(self._write) as s, s.begin():
+            rows = s.scalars(select(SubmissionRow).where(*where))
             n = 0
             for row in rows:
                 row.status, row.failure_reason, row.scored_at = "failed", reason, _now()

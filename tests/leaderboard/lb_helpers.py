@@ -7,10 +7,15 @@ spend time simulating.
 
 from __future__ import annotations
 
+import os
+import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from contactbench.evaluation import EpisodeResult, summarize
@@ -96,6 +101,17 @@ POLICIES = {
                     time.sleep(0.5)
         def make(directory): return P()
     """,
+    "slow": """
+        import time
+        import numpy as np
+        class P:
+            name = "slow"; obs_features = "rl"; action_mode = "residual"
+            def reset(self): pass
+            def act(self, obs):
+                time.sleep(0.2)
+                return np.zeros(6)
+        def make(directory): return P()
+    """,
     "eat_memory": """
         import numpy as np
         class P:
@@ -137,3 +153,118 @@ class LiveServer:
         self.sock.close()
 
 
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _parents() -> dict[int, int]:
+    """pid -> parent pid of every process (Linux /proc)."""
+    out = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text()
+            except OSError:
+                continue
+            out[int(d)] = int(stat.rsplit(")", 1)[1].split()[1])
+    return out
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie does not)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+class ServerProcess:
+    """``contactbench leaderboard serve`` as a process of its own, on a free port.
+
+    Parameters
+    ----------
+    db_url
+        The store.
+    log
+        Where the server's output goes (read back when it fails to start).
+    args
+        More ``serve`` options.
+    env
+        Extra environment variables of the server.
+    """
+
+    def __init__(self, db_url: str, log: Path, *args: str,
+                 env: dict[str, str] | None = None) -> None:
+        self.db_url, self.log, self.args = db_url, Path(log), args
+        self.env = {**os.environ, "OMP_NUM_THREADS": "1", **(env or {})}
+        self.port = free_port()
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.proc: subprocess.Popen | None = None
+
+    def start(self, timeout: float = 90.0) -> ServerProcess:
+        import httpx
+
+        code = "from contactbench.leaderboard.cli import leaderboard_app; leaderboard_app()"
+        self._out = open(self.log, "ab")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-c", code, "serve", "--db", self.db_url, "--port", str(self.port),
+             *self.args], stdout=self._out, stderr=subprocess.STDOUT, env=self.env)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                break
+            try:
+                if httpx.get(f"{self.url}/healthz", timeout=2).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                time.sleep(0.2)
+        self.kill()
+        raise RuntimeError(f"the server did not start: {self.log.read_text()[-3000:]}")
+
+    def descendants(self) -> list[int]:
+        """Every process the server started, and theirs."""
+        assert self.proc is not None
+        parents, found, todo = _parents(), [], [self.proc.pid]
+        while todo:
+            pid = todo.pop()
+            kids = [c for c, p in parents.items() if p == pid]
+            found += kids
+            todo += kids
+        return found
+
+    def kill(self) -> None:
+        """SIGKILL: no shutdown handler runs."""
+        if self.proc is not None and self.proc.poll() is None:
+            os.kill(self.proc.pid, signal.SIGKILL)
+        self._reap()
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+        self._reap()
+
+    def _reap(self) -> None:
+        if self.proc is not None:
+            self.proc.wait(timeout=30)
+        if getattr(self, "_out", None) is not None:
+            self._out.close()
+            self._out = None
+
+    def __enter__(self) -> ServerProcess:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()

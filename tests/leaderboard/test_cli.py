@@ -71,14 +71,34 @@ def test_submit_and_show_with_server(tmp_path, live_server):
 
 
 def test_verify_with_db_records_a_crashing_policy_as_failed(policy_package, db_url):
+    # Sandboxed where bubblewrap runs; the flag only matters where it does not.
     r = _run("verify", str(policy_package("crash_at_load")), "--env", PIVOT, "--method",
-             "aborts", "--protocol", "smoke-1", "--memory-mb", "1024", "--db", db_url)
+             "aborts", "--protocol", "smoke-1", "--memory-mb", "1024", "--db", db_url,
+             "--allow-unsandboxed")
     assert r.exit_code == 1, r.output
     assert "failed evaluation" in r.output and "SIGABRT" in r.output
     (e,) = Store(db_url).entries(PIVOT, "smoke-1")
     assert (e.method, e.kind, e.status) == ("aborts", "verified", "failed")
     r = _run("verify", "/nonexistent", "--env", PIVOT, "--method", "x", "--db", db_url)
     assert r.exit_code == 2 and "no policy.json" in r.output
+
+
+def test_verify_with_db_refuses_without_the_sandbox_unless_allowed(policy_package, db_url,
+                                                                  tmp_path, monkeypatch):
+    Store(db_url)
+    before = Store(db_url).counts()
+    package = policy_package("crash_at_load")
+    monkeypatch.setenv("PATH", str(tmp_path / "no-bwrap-here"))   # no bwrap on PATH
+    r = _run("verify", str(package), "--env", PIVOT, "--method", "m", "--protocol",
+             "smoke-1", "--memory-mb", "1024", "--db", db_url)
+    assert r.exit_code == 2, r.output
+    assert "sandbox cannot run" in r.output and "--allow-unsandboxed" in r.output
+    assert Store(db_url).counts() == before
+    r = _run("verify", str(package), "--env", PIVOT, "--method", "m", "--protocol",
+             "smoke-1", "--memory-mb", "1024", "--db", db_url, "--allow-unsandboxed")
+    assert r.exit_code == 1 and "WITHOUT the sandbox" in r.output and "SIGABRT" in r.output
+    (e,) = Store(db_url).entries(PIVOT, "smoke-1")
+    assert (e.method, e.status) == ("m", "failed")
 
 
 def test_seed_puts_the_open_loop_baseline_in_through_the_submission_path(tmp_path, db_url):

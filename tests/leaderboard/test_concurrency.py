@@ -1,17 +1,33 @@
-"""Concurrent writers: 20 parallel submissions to a live server, all stored, all distinct."""
+"""Concurrent writers: 20 parallel submissions to a live server, all stored, all distinct.
+
+Once on each backend (a SQLite file, a PostgreSQL database).
+"""
 
 from __future__ import annotations
 
 import threading
 
 import httpx
+import pytest
 
-from tests.leaderboard.lb_helpers import INSERT, make_payload
+from contactbench.leaderboard.protocol import SMOKE
+from tests.leaderboard.lb_helpers import INSERT, LiveServer, make_payload
 
 N = 20
 
 
-def test_twenty_parallel_submissions_are_all_stored_and_distinct(live_server):
+@pytest.fixture
+def backend_server(store_url):
+    from contactbench.leaderboard.server import create_app
+
+    app = create_app(store_url, protocols=(SMOKE.version,))
+    with LiveServer(app) as srv:
+        yield srv
+    app.state.store.close()
+
+
+def test_twenty_parallel_submissions_are_all_stored_and_distinct(backend_server):
+    live_server = backend_server
     url = live_server.url
     # Distinct contents (the policy name is part of a run's identity) and names.
     payloads = [make_payload(f"parallel-{i:02d}", [(i >> b) & 1 for b in range(6)],

@@ -1,8 +1,13 @@
-"""Verified evaluation: untrusted policies in a sandbox; crash, hang, memory, time limits."""
+"""Verified evaluation: untrusted policies in a sandbox; crash, hang, memory, time limits.
+
+The limits are tested in the bubblewrap sandbox where it runs (always in
+CI), else without it; test_redteam.py tests the sandbox itself.
+"""
 
 from __future__ import annotations
 
 import io
+import os
 import time
 import zipfile
 
@@ -11,11 +16,19 @@ import pytest
 
 from contactbench.leaderboard.packages import zip_package
 from contactbench.leaderboard.protocol import SMOKE
-from contactbench.leaderboard.verify import SandboxLimits, verify_policy
+from contactbench.leaderboard.verify import (
+    SandboxLimits,
+    SandboxUnavailable,
+    sandbox_problem,
+    verify_policy,
+)
 from tests.leaderboard.lb_helpers import PIVOT
 
 SECRET = b"k" * 32
-FAST = SandboxLimits(memory_mb=1024, load_timeout_s=30, step_timeout_s=2.0)
+ISOLATION = "bwrap" if sandbox_problem() is None or \
+    os.environ.get("CONTACTBENCH_REQUIRE_BWRAP", "") not in ("", "0") else "none"
+FAST = SandboxLimits(memory_mb=1024, load_timeout_s=30, step_timeout_s=2.0,
+                     isolation=ISOLATION)
 
 
 def test_policy_that_crashes_in_act_is_a_failed_evaluation(policy_package):
@@ -45,7 +58,8 @@ def test_policy_that_aborts_at_import_is_a_failed_evaluation(policy_package):
 
 
 def test_total_time_limit_stops_a_slow_but_responsive_policy(policy_package):
-    limits = SandboxLimits(memory_mb=1024, step_timeout_s=5.0, total_timeout_s=2.5)
+    limits = SandboxLimits(memory_mb=1024, step_timeout_s=5.0, total_timeout_s=2.5,
+                           isolation=ISOLATION)
     t0 = time.monotonic()
     out = verify_policy(policy_package("zero"), PIVOT, SMOKE, SECRET, limits=limits)
     assert out.failure is not None and "time limit" in out.failure
@@ -131,5 +145,40 @@ def test_zip_package_round_trips(policy_package):
 
 @pytest.mark.parametrize("bad", [dict(memory_mb=10), dict(step_timeout_s=0)])
 def test_limits_are_checked(bad):
+    with pytest.raises(ValueError):
+        SandboxLimits(**bad)
+
+
+def test_without_the_sandbox_verification_is_refused_unless_allowed(db_url, tmp_path,
+                                                                    monkeypatch,
+                                                                    policy_package):
+    import warnings
+
+    from contactbench.leaderboard.server import create_app
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        from fastapi.testclient import TestClient
+
+    monkeypatch.setenv("PATH", str(tmp_path / "no-bwrap-here"))
+    with pytest.raises(SandboxUnavailable, match="--allow-unsandboxed"):
+        verify_policy(policy_package("zero"), PIVOT, SMOKE, SECRET,
+                      limits=SandboxLimits(memory_mb=1024))
+    app = create_app(db_url, protocols=(SMOKE.version,))
+    with TestClient(app) as client:
+        before = app.state.store.counts()
+        r = client.post("/api/verifications", data={"env": PIVOT, "method": "m"},
+                        files={"package": ("p.zip", zip_package(policy_package("crash_in_act")),
+                                           "application/zip")})
+        assert r.status_code == 503 and "sandbox cannot run" in r.json()["detail"]
+        assert app.state.store.counts() == before
+        assert client.get("/healthz").status_code == 200
+    allowed = create_app(db_url, protocols=(SMOKE.version,), allow_unsandboxed=True)
+    assert allowed.state.verify_limits.isolation == "none"
+    assert allowed.state.verify_refusal is None
+
+
+@pytest.mark.parametrize("bad", [dict(isolation="docker"), dict(scratch_mb=0)])
+def test_sandbox_options_are_checked(bad):
     with pytest.raises(ValueError):
         SandboxLimits(**bad)
