@@ -9,7 +9,7 @@ import pytest
 import trimesh
 
 from contactbench.geometry import PointCloud, build_sdf, surface_points
-from contactbench.geometry.transforms import quat_to_matrix
+from contactbench.geometry.transforms import pose_distance, quat_to_matrix
 from contactbench.planners import sip
 from contactbench.planners.result import PlanStatus
 from contactbench.planners.stocs import (
@@ -377,3 +377,49 @@ def test_position_bounds_bound_every_knot_and_refuse_a_start_outside(floor_sdf):
     assert np.all(pos >= box[0] - 1e-3) and np.all(pos <= box[1] + 1e-3)
     with pytest.raises(ValueError, match=r"goal position .* outside position_bounds"):
         _cube_push(floor_sdf, position_bounds=[[-0.01, -0.02, -0.001], [0.01, 0.02, 0.002]])
+
+
+def test_cone_excess_by_hand():
+    from contactbench.planners.stocs.check import _cone_excess
+
+    f = np.array([[0.6, 0.0, 2.0], [1.2, 0.0, 2.0], [0.0, 0.0, -1.0], [0.0, 0.8, 2.0]])
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+    assert np.allclose(_cone_excess(f, n, 0.5), [0.0, 0.2, 1.0, 0.0])
+
+
+def test_checker_goal_test_reads_the_last_knot_and_its_rotation(cube_result):
+    prob, res = cube_result
+    last = dataclasses.replace(res.trajectory, poses=res.trajectory.poses.copy())
+    last.poses[-1, 1] += 0.02
+    rep = check_trajectory(prob, last)
+    assert rep.goal_error == pytest.approx(0.02 - np.sqrt(3) * prob.goal_tol, abs=2e-3)
+    assert any(f.startswith("goal pose") for f in rep.failures)
+    # The goal turned 0.1 rad about z: the angle alone fails it, by 0.1 - 4 * tol.
+    turned = dataclasses.replace(prob, goal=np.r_[prob.goal[:3], np.sin(0.05), 0, 0,
+                                                  np.cos(0.05)][[0, 1, 2, 5, 4, 3, 6]])
+    rep = check_trajectory(turned, res.trajectory)
+    _, ang = pose_distance(turned.goal, res.trajectory.poses[-1])
+    assert 0.09 < ang < 0.11
+    assert rep.goal_error == pytest.approx(ang - 4 * prob.goal_tol, rel=1e-9)
+
+
+def test_checker_integration_covers_the_first_step(cube_result):
+    prob, res = cube_result
+    fast = dataclasses.replace(res.trajectory,
+                               linear_velocity=res.trajectory.linear_velocity.copy())
+    fast.linear_velocity[1, 0] += 0.01  # 1 mm over dt = 0.1 s between knots 0 and 1 only
+    rep = check_trajectory(prob, fast)
+    assert rep.kinematic_residual == pytest.approx(1e-3, rel=1e-3)
+    assert any(f.startswith("integration") for f in rep.failures)
+
+
+def test_checker_rejects_friction_that_drives_the_slide(cube_result):
+    # The floor's friction turned to push the cube along its motion: same
+    # magnitudes (so the cone holds), positive power on the contact.
+    prob, res = cube_result
+    t = next(t for t in range(1, prob.knots) if res.trajectory.linear_velocity[t, 1] > 1e-3)
+    forces = [f.copy() for f in res.trajectory.contact_forces]
+    forces[t][:, :2] *= -1.0
+    rep = check_trajectory(prob, dataclasses.replace(res.trajectory, contact_forces=forces))
+    assert rep.friction_power > 1e-3 and rep.cone_violation <= 1e-3
+    assert any(f.startswith("friction power") for f in rep.failures)
