@@ -259,6 +259,87 @@ def bench_nominal(
         console.print(f"wrote {json_path}")
 
 
+@bench_app.command("stocs-suite")
+def bench_stocs_suite(
+    json_path: Annotated[Path | None, typer.Option(
+        "--json", help="Write {tasks, success_rate, time_median_s, failures} here.")] = None,
+    n: Annotated[int, typer.Option("--n", min=1, help="Tasks to draw.")] = 36,
+    seed: Annotated[int, typer.Option(min=0, help="Seed the tasks are drawn from.")] = 0,
+    time_limit: Annotated[float, typer.Option(
+        "--time-limit", min=1.0, help="Planner seconds per task.")] = 60.0,
+    kinds: Annotated[str, typer.Option(
+        help="Comma-separated task kinds to alternate, from push, pivot.")] = "push,pivot",
+) -> None:
+    """STOCS on pushes and pivots of pybullet_data meshes it was not tuned on.
+
+    Each task rests a drawn mesh (random_urdfs blobs, duck, teddy, bunny, ...)
+    on a plane at a drawn scale and friction and plans it with the thesis'
+    default settings. --json is rewritten after every task; exit status 130
+    on Ctrl-C (the tasks done so far are kept), 2 on bad input.
+    """
+    from rich.markup import escape
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from contactbench.reproduce.stocs import suite
+
+    try:
+        tasks = suite.suite_tasks(n, seed, kinds)
+    except ValueError as exc:
+        fail(str(exc))
+    rows: list[dict] = []
+    cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TimeElapsedColumn())
+    interrupted = False
+    with Progress(*cols, console=console, transient=True) as progress:
+        bar = progress.add_task("STOCS suite", total=len(tasks))
+
+        def step(task, row) -> None:
+            if row is None:
+                progress.update(bar, description=task.name)
+                return
+            rows.append(row)
+            progress.advance(bar)
+            _write_json(json_path, {"tasks": rows, **suite.summarise(rows)}, quiet=True)
+
+        try:
+            suite.run_suite(tasks, time_limit, progress=step)
+        except KeyboardInterrupt:
+            interrupted = True
+    payload = {"tasks": rows, **suite.summarise(rows)}
+    table = Table(title=f"STOCS generalisation suite, seed {seed}, {len(rows)}/{len(tasks)} "
+                        f"tasks, {time_limit:g} s limit")
+    for col in ("#", "mesh", "scale cm", "mu", "kind", "status", "time s", "iters", "cause"):
+        table.add_column(col, justify="right" if col in ("#", "scale cm", "mu", "time s",
+                                                         "iters") else "left",
+                         no_wrap=col != "cause")
+    for i, r in enumerate(rows):
+        status = f"[green]{r['status']}[/green]" if r["status"] == "SUCCESS" else \
+            f"[red]{r['status']}[/red]"
+        # random_urdfs/511/511.obj -> random_urdfs/511: the name says the rest.
+        mesh = r["mesh"].removeprefix(suite.PYBULLET_DATA).removesuffix(".obj")
+        head, _, tail = mesh.rpartition("/")
+        table.add_row(str(i), escape(head if head.endswith("/" + tail) else mesh),
+                      f"{100 * r['extent_m']:.1f}", f"{r['mu_env']:.2f}", r["kind"], status,
+                      "-" if r["time_s"] is None else f"{r['time_s']:.1f}",
+                      "-" if r["outer_iters"] is None else str(r["outer_iters"]),
+                      escape(r["failure"] or ""))
+    console.print(table)
+    ok = sum(r["status"] == "SUCCESS" for r in rows)
+    console.print(f"success {ok}/{len(rows)} ({100 * payload['success_rate']:.0f}%), median "
+                  f"planner time {payload['time_median_s']:.1f} s")
+    for kind in suite.parse_kinds(kinds):
+        mine = [r for r in rows if r["kind"] == kind]
+        if mine:
+            console.print(f"  {kind}: {sum(r['status'] == 'SUCCESS' for r in mine)}/{len(mine)}")
+    if payload["failures"]:
+        console.print("failures: " + ", ".join(f"{escape(k)} {v}"
+                                               for k, v in payload["failures"].items()))
+    _write_json(json_path, payload)
+    if interrupted:
+        console.print("interrupted: the rows of the tasks done so far were kept")
+        raise typer.Exit(EXIT_INTERRUPTED)
+
+
 # -- eval ----------------------------------------------------------------------------------
 
 
