@@ -83,6 +83,9 @@ def bench_geometry(
     repeats: Annotated[int, typer.Option(min=1, help="Timing repeats (best is kept).")] = 3,
     assets: Annotated[str | None, typer.Option(
         help="Comma-separated asset names for the table (default: the whole library).")] = None,
+    open_surfaces: Annotated[bool, typer.Option(
+        help="Also measure SDFs of open scans (closed meshes without their undersides) "
+             "against the closed meshes' exact SDF.")] = False,
 ) -> None:
     """SDF build, query and oracle speed, and per-asset SDF accuracy."""
     from rich.progress import Progress
@@ -111,6 +114,11 @@ def bench_geometry(
         if speed:
             progress.update(task, description="speed figures")
             result = gb.speed_benchmark(repeats=repeats)
+        open_rows = None
+        if open_surfaces:
+            progress.update(task, description="open scans")
+            open_rows = gb.open_surface_accuracy(
+                progress=lambda what: progress.update(task, description=f"open scan {what}"))
 
     table = Table(title="Asset library: point clouds and SDFs (SDF error vs trimesh's exact "
                         "distance, within 5 mm of the surface)")
@@ -144,9 +152,22 @@ def bench_geometry(
         st.add_row("oracle_70k_sd_s (11 poses x 13)", f"{1e3 * result.oracle_70k_sd_s:.1f} ms",
                    "", "", "")
         console.print(st)
+    if open_rows is not None:
+        ot = Table(title="Open scans: SDF error against the closed mesh's exact SDF, probes "
+                         "from 10 mm inside to 20 mm above the kept surface")
+        for col in ("case", "mode", "open edges", "build s", "max / rms mm", "max above mm",
+                    "sign agree", "refused"):
+            ot.add_column(col, justify="left" if col in ("case", "mode", "refused") else "right")
+        for r in open_rows:
+            done = not r.refused
+            ot.add_row(r.case, r.mode, f"{r.open_edges:,}", f"{r.build_s:.2f}",
+                       f"{r.max_err_mm:.3f} / {r.rms_err_mm:.3f}" if done else "",
+                       f"{r.max_err_above_mm:.3f}" if done else "",
+                       f"{r.sign_agreement:.3f}" if done else "", r.refused[:60])
+        console.print(ot)
     if json_path is not None:
         json_path.parent.mkdir(parents=True, exist_ok=True)
-        json_path.write_text(json.dumps(gb.as_json(result, rows), indent=2))
+        json_path.write_text(json.dumps(gb.as_json(result, rows, open_rows), indent=2))
         console.print(f"wrote {json_path}")
 
 
