@@ -229,7 +229,15 @@ class Listener:
             except OSError:
                 continue
             self.connections += 1
-            conn.close()
+            # Read the request and answer before closing: closing on unread data
+            # resets the connection, and the client would see a refusal.
+            with conn:
+                try:
+                    conn.settimeout(2)
+                    conn.recv(64)
+                    conn.sendall(b"HTTP/1.0 200 OK\r\n\r\n")
+                except OSError:
+                    pass
 
     def close(self) -> None:
         self._stop.set()
