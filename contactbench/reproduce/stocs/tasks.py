@@ -26,7 +26,7 @@ from typing import Annotated, Any, Literal, get_args
 import numpy as np
 import trimesh
 
-from contactbench.geometry import build_sdf, get_mesh, surface_points
+from contactbench.geometry import MeshError, build_sdf, get_mesh, surface_points
 from contactbench.geometry.assets import ASSETS_DIR_ENV
 from contactbench.geometry.pointcloud import planar_contour
 from contactbench.geometry.transforms import quat_to_matrix
@@ -515,9 +515,12 @@ class StocsTask:
             raise ValueError(f"task {self.name!r}: planar tasks need the object cloud in the "
                              "y = 0 plane; set object.planar_contour: true")
         bounds = None if self.environment.bounds is None else np.asarray(self.environment.bounds)
-        sdf = build_sdf(env, env_ref.resolution_m or self.environment.sdf_resolution_m,
-                        bounds=bounds, surface=self.environment.surface,
-                        support_side=self.environment.support_side)
+        try:
+            sdf = build_sdf(env, env_ref.resolution_m or self.environment.sdf_resolution_m,
+                            bounds=bounds, surface=self.environment.surface,
+                            support_side=self.environment.support_side)
+        except MeshError as exc:  # say which mesh: a tasks file names several
+            raise MeshError(f"environment mesh {env_ref.asset!r}: {exc}") from exc
         com, inertia = self._mass_properties(obj)
         start, goal = np.asarray(self.start, float), np.asarray(self.goal, float)
         if self.settle == "rest":
