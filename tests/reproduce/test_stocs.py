@@ -53,19 +53,6 @@ FACT_TASKS = {"plane_box_push": "plane_cube", "plane_shoe_push": "plane_shoe",
 runner = CliRunner()
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _private_cache(tmp_path_factory):
-    # SDFs built here (once per module) rather than read from ~/.cache.
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CONTACTBENCH_HOME", str(tmp_path_factory.mktemp("sdf_cache")))
-        yield
-
-
-@pytest.fixture(autouse=True)
-def _no_assets(monkeypatch):
-    monkeypatch.delenv("CONTACTBENCH_ASSETS_DIR", raising=False)  # stand-ins by default
-
-
 @pytest.fixture(scope="module")
 def tasks():
     return {t.name: t for t in load_tasks()}

@@ -21,19 +21,6 @@ from contactbench.reproduce.stocs import run as stocs_run
 runner = CliRunner()
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _private_cache(tmp_path_factory):
-    # SDFs built here (once per module) rather than read from ~/.cache.
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CONTACTBENCH_HOME", str(tmp_path_factory.mktemp("sdf_cache")))
-        yield
-
-
-@pytest.fixture(autouse=True)
-def _no_assets(monkeypatch):
-    monkeypatch.delenv("CONTACTBENCH_ASSETS_DIR", raising=False)
-
-
 def _task(name: str, env_asset: str = "plane") -> dict:
     """A tiny user task: the 5 cm cube pushed 1 cm on the plane, 3 knots, coarse grids."""
     return {"name": name,

@@ -22,19 +22,6 @@ from contactbench.reproduce.stocs.robust import MUMPS_ORDERINGS, POSITION_NUDGE_
 runner = CliRunner()
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _private_cache(tmp_path_factory):
-    # SDFs built here (once per module) rather than read from ~/.cache.
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CONTACTBENCH_HOME", str(tmp_path_factory.mktemp("sdf_cache")))
-        yield
-
-
-@pytest.fixture(autouse=True)
-def _no_assets(monkeypatch):
-    monkeypatch.delenv("CONTACTBENCH_ASSETS_DIR", raising=False)
-
-
 def _task_dict(name: str, goal_y: float) -> dict:
     """A tiny user task: the 5 cm cube pushed along y on the plane, 3 knots, coarse grids."""
     return {"name": name,

@@ -19,19 +19,6 @@ from contactbench.reproduce.stocs import load_tasks, select_tasks
 README = Path(__file__).resolve().parents[2] / "README.md"
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _private_cache(tmp_path_factory):
-    # SDFs built here (once per module) rather than read from ~/.cache.
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CONTACTBENCH_HOME", str(tmp_path_factory.mktemp("sdf_cache")))
-        yield
-
-
-@pytest.fixture(autouse=True)
-def _no_assets(monkeypatch):
-    monkeypatch.delenv("CONTACTBENCH_ASSETS_DIR", raising=False)
-
-
 def _user_task(**extra) -> dict:
     """A small user task: the 5 cm cube on the procedural plane, coarse grids."""
     task = {"name": "cube_push",
