@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # Runs inside the checked-out commit: one task, one JSON line.
 _CHILD = """
 import json, sys
-from contactbench.reproduce.stocs.tasks import load_tasks, select_tasks
+from contactbench.reproduce.stocs import load_tasks, select_tasks
 from contactbench.reproduce.stocs.run import run_task
 (task,) = select_tasks(load_tasks(), sys.argv[1])
 row = run_task(task, time_limit=float(sys.argv[2]), assets_dir=sys.argv[3] or None)

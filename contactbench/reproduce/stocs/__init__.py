@@ -35,7 +35,8 @@ Modules, each importing only ones listed above it:
 
 - :mod:`~contactbench.reproduce.stocs.settle`: start and goal poses brought to rest;
 - :mod:`~contactbench.reproduce.stocs.robust`: perturbed copies of a problem;
-- :mod:`~contactbench.reproduce.stocs.tasks`: the tasks file's schema, its loader, the problems;
+- :mod:`~contactbench.reproduce.stocs.tasks`: the tasks file's schema and the problems it builds;
+- :mod:`~contactbench.reproduce.stocs.tasks_file`: reading a file (versions, the loader, selection);
 - :mod:`~contactbench.reproduce.stocs.plot`: the figures (not imported here: matplotlib);
 - :mod:`~contactbench.reproduce.stocs.run`: planning the tasks, one row each;
 - :mod:`~contactbench.reproduce.stocs.tables`: Tables 4.1 / 4.2 and the oracle comparison.
@@ -77,9 +78,8 @@ from contactbench.reproduce.stocs.tasks import (
     Relaxation,
     StocsTask,
     ThesisFigures,
-    load_tasks,
-    select_tasks,
 )
+from contactbench.reproduce.stocs.tasks_file import load_tasks, select_tasks
 
 __all__ = [
     "DEFAULT_TASKS_FILE",
