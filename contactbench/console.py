@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from typing import NoReturn
 
 import typer
@@ -46,3 +48,19 @@ def requires_extra(extra: str) -> Iterator[None]:
 
 
 __all__ = ["EXTRAS", "fail", "make_console", "requires_extra"]
+
+
+# Exit codes of the batch commands (reproduce stocs, bench stocs-suite; see their help).
+EXIT_TASK_FAILED = 3  # the batch ran, but a task could not be built or planned
+EXIT_INTERRUPTED = 130  # Ctrl-C: the rows done so far were written
+
+
+def write_json(console: Console, path: Path | None, payload, quiet: bool = False) -> None:
+    """Write ``payload`` to ``path`` (if given) whole: a reader never sees half a file."""
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.tmp")
+        tmp.write_text(json.dumps(payload, indent=2))
+        tmp.replace(path)
+        if not quiet:
+            console.print(f"wrote {path}")

@@ -26,7 +26,7 @@ LAYERS: dict[str, int] = {
     "contactbench.evaluation": 5,
     "contactbench.datasets": 6, "contactbench.leaderboard": 6, "contactbench.reproduce": 6,
     "contactbench.bench": 6,
-    "contactbench.cli": 7,
+    "contactbench.cli": 7, "contactbench.bench_cli": 7,
 }
 
 
