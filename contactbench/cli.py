@@ -89,12 +89,16 @@ def eval_cmd(
     episodes: Annotated[int, typer.Option(min=1, help="Episodes to run.")] = 20,
     seed: Annotated[int, typer.Option(min=0, help="Seed the episode seeds derive from.")] = 0,
     out: Annotated[Path | None, typer.Option(help="Write the results JSON here.")] = None,
+    env_kwargs: Annotated[str | None, typer.Option(
+        help='Extra env keyword arguments as JSON, e.g. \'{"objects": ["peg"]}\' (a '
+             "leaderboard protocol's, as its page prints them).")] = None,
 ) -> None:
     """Score a policy on an env and print the scorecard (results JSON with --out)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
+    from contactbench.datasets.cli import parse_env_kwargs
     from contactbench.envs.context import PERTURBATIONS, SPLITS
-    from contactbench.evaluation import episode_seeds, evaluate
+    from contactbench.evaluation import episode_seeds, evaluate, make_env
     from contactbench.policies import load_policy
     from contactbench.scorecard import scorecard
 
@@ -104,9 +108,15 @@ def eval_cmd(
     if perturbation not in PERTURBATIONS:
         fail(f"--perturbation must be one of {PERTURBATIONS}; got {perturbation!r}")
     try:
+        kwargs = parse_env_kwargs(env_kwargs)
         pol = load_policy(policy)
     except ValueError as exc:
         fail(str(exc))
+    try:
+        # Made once up front so a bad argument is reported before any episode runs.
+        make_env(env_id, pol, split, perturbation, kwargs).close()
+    except (ValueError, TypeError) as exc:
+        fail(f"the env could not be made with --env-kwargs {env_kwargs!r}: {exc}")
     seeds = episode_seeds(seed, episodes)
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                   TextColumn("{task.fields[ok]} ok"), console=console, transient=True) as bar:
@@ -119,7 +129,7 @@ def eval_cmd(
             bar.update(task, advance=1, ok=ok)
 
         doc = evaluate(env_id, pol, split=split, perturbation=perturbation, seeds=seeds,
-                       seed=seed, progress=step)
+                       env_kwargs=kwargs, seed=seed, progress=step)
     console.print(scorecard(doc))
     write_json(console, out, doc)
 

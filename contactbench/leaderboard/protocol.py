@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+import json
+import shlex
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
@@ -99,6 +101,14 @@ class EnvProtocol:
                              f"{self.episodes_per_condition}")
         object.__setattr__(self, "env_kwargs", _freeze(self.env_kwargs))
 
+    def plain_env_kwargs(self) -> dict[str, Any]:
+        """``env_kwargs`` with tuples as lists, as JSON and ``--env-kwargs`` carry them."""
+        return {a: list(v) if isinstance(v, tuple) else v for a, v in self.env_kwargs.items()}
+
+    def env_kwargs_json(self) -> str:
+        """The ``--env-kwargs`` argument of this env's ``contactbench eval`` commands."""
+        return json.dumps(self.plain_env_kwargs(), sort_keys=True, separators=(",", ":"))
+
     def dev_seeds(self) -> list[int]:
         """The public development episode seeds (the same for every condition)."""
         return episode_seeds(self.dev_seed, self.episodes_per_condition)
@@ -164,9 +174,10 @@ class Protocol:
     def eval_commands(self, env_id: str) -> list[str]:
         """The ``contactbench eval`` command lines that produce a conforming self-report."""
         e = self.env(env_id)
+        kwargs = f" --env-kwargs {shlex.quote(e.env_kwargs_json())}" if e.env_kwargs else ""
         return [f"contactbench eval --env {env_id} --policy POLICY --split {c.split} "
                 f"--perturbation {c.perturbation} --episodes {e.episodes_per_condition} "
-                f"--seed {e.dev_seed} --out {c.split}-{c.perturbation}.json"
+                f"--seed {e.dev_seed}{kwargs} --out {c.split}-{c.perturbation}.json"
                 for c in self.conditions]
 
     def public(self) -> dict[str, Any]:
@@ -176,8 +187,7 @@ class Protocol:
                                 "label": c.label} for c in self.conditions],
                 "envs": {k: {"episodes_per_condition": e.episodes_per_condition,
                              "dev_seed": e.dev_seed, "dev_seeds": e.dev_seeds(),
-                             "env_kwargs": {a: list(v) if isinstance(v, tuple) else v
-                                            for a, v in e.env_kwargs.items()}}
+                             "env_kwargs": e.plain_env_kwargs()}
                          for k, e in self.envs.items()}}
 
 

@@ -25,13 +25,14 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+import shlex
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 from urllib.parse import urlsplit
 
 from contactbench.evaluation import validate_results
-from contactbench.leaderboard.protocol import Protocol, get_protocol
+from contactbench.leaderboard.protocol import EnvProtocol, Protocol, get_protocol
 from contactbench.leaderboard.scoring import Aggregate, RunScores, aggregate, condition_score
 from contactbench.leaderboard.store import (
     DuplicateSubmission,
@@ -56,6 +57,13 @@ class SubmissionError(ValueError):
     def __init__(self, message: str, status: int = 422) -> None:
         super().__init__(message)
         self.status = status
+
+
+def _kwargs_hint(env: EnvProtocol) -> str:
+    """How the eval commands must pass the protocol's env kwargs."""
+    if not env.env_kwargs:
+        return ", without --env-kwargs"
+    return f", with --env-kwargs {shlex.quote(env.env_kwargs_json())}"
 
 
 def check_method(method: Any) -> str:
@@ -230,8 +238,8 @@ def check_docs(protocol: Protocol, runs: Sequence[tuple[int, Sequence[Any]]],
             if extra != want_kwargs:
                 raise SubmissionError(
                     f"runs[{i}].results[{j}] ({key}) was made with env arguments {extra}; "
-                    f"protocol {protocol.version} fixes {want_kwargs} (run `contactbench eval` "
-                    "without extra env arguments)")
+                    f"protocol {protocol.version} fixes {want_kwargs} (run the protocol's "
+                    f"`contactbench eval` commands{_kwargs_hint(env)})")
             if require_dev_seeds and sorted(e["seed"] for e in doc["episodes"]) != dev:
                 raise SubmissionError(
                     f"runs[{i}].results[{j}] ({key}) is not on the protocol's development "
