@@ -165,7 +165,7 @@ def train_cmd(
 
     with requires_extra("train"):
         from contactbench.policies.config import make_config
-        from contactbench.policies.runner import Trainer
+        from contactbench.policies.runner import Trainer, env_factory
 
     check_env_ids(env_id)
     try:
@@ -173,6 +173,11 @@ def train_cmd(
                           env_kwargs=parse_env_kwargs(env_kwargs))
     except ValueError as exc:
         fail(str(exc))
+    try:
+        # Made once up front so a bad value is reported before the workers start.
+        env_factory(cfg)().close()
+    except (ValueError, TypeError) as exc:
+        fail(f"the env could not be made with --env-kwargs {env_kwargs!r}: {exc}")
     out = out or Path("runs") / env_id.split("/")[-1] / f"{method}-{budget}-s{seed}"
     try:
         trainer = Trainer(cfg, out)

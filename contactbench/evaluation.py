@@ -15,11 +15,12 @@ import math
 import platform
 import subprocess
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 from importlib import metadata, resources
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import gymnasium as gym
@@ -27,7 +28,7 @@ import numpy as np
 
 import contactbench
 from contactbench.envs.context import PERTURBATIONS, SPLITS, check_choice
-from contactbench.envs.registry import REGISTRY
+from contactbench.envs.registry import REGISTRY, check_env_kwargs
 from contactbench.policies.base import Policy
 
 SCHEMA_VERSION = 1
@@ -101,6 +102,12 @@ def run_episode(env: gym.Env, policy: Policy, seed: int) -> EpisodeResult:
                          invalid, None if variant is None else str(variant))
 
 
+#: The env arguments evaluation sets itself, and where each comes from.
+EVAL_SETS: Mapping[str, str] = MappingProxyType({
+    "split": "split (--split)", "perturbation": "perturbation (--perturbation)",
+    "obs_features": "the policy's obs_features", "action_mode": "the policy's action_mode"})
+
+
 def make_env(env_id: str, policy: Policy, split: str, perturbation: str,
              env_kwargs: dict[str, Any] | None = None) -> gym.Env:
     """The env ``policy`` expects: its observation preset, action mode and env kwargs.
@@ -115,6 +122,7 @@ def make_env(env_id: str, policy: Policy, split: str, perturbation: str,
                          "(`contactbench envs` lists them)")
     check_choice("split", split, SPLITS)
     check_choice("perturbation", perturbation, PERTURBATIONS)
+    check_env_kwargs(env_id, env_kwargs or {}, EVAL_SETS)
     kwargs = dict(getattr(policy, "env_kwargs", None) or {})
     for k, v in (env_kwargs or {}).items():
         if k in kwargs and _plain(kwargs[k]) != _plain(v):

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import inspect
 import json
 import time
 from collections.abc import Iterator, Mapping
@@ -26,6 +25,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import gymnasium as gym
@@ -53,13 +53,14 @@ from contactbench.datasets.writer import (
     write_shard,
 )
 from contactbench.envs.context import PERTURBATIONS, SPLITS, check_choice
-from contactbench.envs.registry import REGISTRY
+from contactbench.envs.registry import REGISTRY, check_env_kwargs
 from contactbench.evaluation import episode_seeds, make_env, package_versions
 
 EXECUTORS = ("local", "ray")
 # Keyword arguments generate sets itself, so --env-kwargs may not.
-RESERVED_KWARGS = ("split", "perturbation", "nominal", "obs_features", "action_mode",
-                   "render_mode")
+RESERVED_KWARGS: Mapping[str, str] = MappingProxyType(
+    {k: "--split, --perturbation and --policy" for k in
+     ("split", "perturbation", "nominal", "obs_features", "action_mode", "render_mode")})
 
 
 @dataclass(frozen=True)
@@ -102,14 +103,7 @@ class GenerateSpec:
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be an integer >= 0; got {self.seed!r}")
         kwargs = to_jsonable(dict(self.env_kwargs))
-        bad = [k for k in kwargs if k in RESERVED_KWARGS]
-        if bad:
-            raise ValueError(f"env kwargs {bad} are set by generate; use --split, "
-                             "--perturbation and --policy instead")
-        unknown = [k for k in kwargs if k not in env_parameters(self.env_id)]
-        if unknown:
-            raise ValueError(f"{self.env_id} takes no keyword arguments {unknown}; it takes "
-                             f"{sorted(env_parameters(self.env_id))}")
+        check_env_kwargs(self.env_id, kwargs, RESERVED_KWARGS)
         object.__setattr__(self, "env_kwargs", kwargs)
 
     @property
@@ -153,20 +147,6 @@ class GenerateResult:
     skipped: int
     wall_s: float
     repaired: int = 0
-
-
-def env_parameters(env_id: str) -> set[str]:
-    """Keyword arguments the env class of ``env_id`` accepts (its own and its bases')."""
-    entry = REGISTRY[env_id].entry_point
-    module, _, name = entry.partition(":")
-    cls = getattr(__import__(module, fromlist=[name]), name)
-    out: set[str] = set()
-    for klass in cls.__mro__:
-        init = klass.__dict__.get("__init__")
-        if init is not None:
-            out |= {p.name for p in inspect.signature(init).parameters.values()
-                    if p.kind is p.KEYWORD_ONLY}
-    return out
 
 
 # -- workers ---------------------------------------------------------------------------------

@@ -461,6 +461,11 @@ class NominalTaskEnv(gym.Env):
 
     # -- episode --------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if options:
+            # Ignoring them would run a different episode than the caller asked for.
+            raise ValueError(f"{type(self).__name__}.reset() takes no options; got "
+                             f"{sorted(options)}. The context is drawn from the seed: pass "
+                             "seed=, and set the task's variants with gym.make keyword arguments")
         super().reset(seed=seed)
         rng = self.np_random
         self.context = self._sample_context(rng)

@@ -11,6 +11,7 @@ contactbench`` (or directly as ``gym.make("contactbench:contactbench/Insert-v0")
 from __future__ import annotations
 
 import importlib
+import inspect
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
@@ -101,6 +102,36 @@ def task_spec(env_id: str) -> TaskSpec:
     return entry(env_id).task
 
 
+def env_parameters(env_id: str) -> frozenset[str]:
+    """Keyword arguments the env class of ``env_id`` accepts (its own and its bases')."""
+    cls = load_entry_point(entry(env_id).entry_point)
+    out: set[str] = set()
+    for klass in cls.__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is not None:
+            out |= {p.name for p in inspect.signature(init).parameters.values()
+                    if p.kind is p.KEYWORD_ONLY}
+    return frozenset(out)
+
+
+def check_env_kwargs(env_id: str, kwargs: Mapping[str, Any],
+                     reserved: Mapping[str, str] | None = None) -> None:
+    """ValueError unless every key of ``kwargs`` is an argument ``env_id`` takes.
+
+    ``reserved`` maps the arguments the caller sets itself to what to pass
+    instead (e.g. ``{"split": "--split"}``); they are refused too.
+    """
+    bad = [k for k in kwargs if k in (reserved or {})]
+    if bad:
+        instead = ", ".join(sorted({reserved[k] for k in bad}))
+        raise ValueError(f"env kwargs {bad} are set for you; use {instead} instead")
+    known = env_parameters(env_id)
+    unknown = [k for k in kwargs if k not in known]
+    if unknown:
+        raise ValueError(f"{env_id} takes no keyword arguments {unknown}; it takes "
+                         f"{sorted(known - set(reserved or {}))}")
+
+
 def register(e: EnvEntry) -> None:
     """Add an entry to :data:`REGISTRY` and Gymnasium (idempotent for the same entry)."""
     if _TABLE.setdefault(e.id, e) != e:
@@ -115,5 +146,5 @@ def register_all() -> None:
         register(e)
 
 
-__all__ = ["ENVS", "REGISTRY", "EnvEntry", "entry", "load_entry_point", "register",
-           "register_all", "task_spec"]
+__all__ = ["ENVS", "REGISTRY", "EnvEntry", "check_env_kwargs", "entry", "env_parameters",
+           "load_entry_point", "register", "register_all", "task_spec"]

@@ -51,8 +51,8 @@ from sqlalchemy import (
     select,
     text,
 )
-from sqlalchemy.engine import Engine
-from sqlalchemy.exc import IntegrityError
+from sqlalchemy.engine import Engine, make_url
+from sqlalchemy.exc import ArgumentError, IntegrityError, OperationalError
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, relationship
 
 MIGRATIONS = Path(__file__).resolve().parent / "migrations"
@@ -273,6 +273,14 @@ def head_revision() -> str:
     return head
 
 
+def _safe_url(url: str) -> str:
+    """``url`` with any password hidden (it goes into error messages)."""
+    try:
+        return make_url(url).render_as_string(hide_password=True)
+    except ArgumentError:
+        return url
+
+
 def make_engine(url: str) -> Engine:
     """An engine for ``url``; SQLite files get WAL, a busy timeout and immediate writes."""
     if url.startswith("sqlite"):
@@ -305,12 +313,22 @@ class Store:
             raise ValueError(f"--db must be a SQLAlchemy URL such as sqlite:///leaderboard.db; "
                              f"got {url!r}")
         self.url = url
-        self.engine = make_engine(url)
+        try:
+            self.engine = make_engine(url)
+        except (ImportError, ArgumentError, OSError) as exc:  # an unknown dialect: ArgumentError
+            raise ValueError(f"--db {_safe_url(url)!r} cannot be used ({exc}); pass "
+                             "sqlite:///PATH or postgresql+psycopg://USER@HOST/DB") from None
         self._write = self.engine.execution_options(lb_write=True)
         self._secret = secret
         self._boards: dict[tuple[str, str], tuple[tuple, tuple[Entry, ...]]] = {}
         if migrate:
-            upgrade(self.engine)
+            try:
+                upgrade(self.engine)
+            except OperationalError as exc:
+                self.engine.dispose()
+                raise ValueError(f"cannot open the database {_safe_url(url)!r}: "
+                                 f"{str(exc.orig).strip().splitlines()[0]}; check that it "
+                                 "runs and that the URL's user may create tables") from None
 
     def close(self) -> None:
         self.engine.dispose()

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass, field, replace
 from types import MappingProxyType
 from typing import Any
 
-from contactbench.envs.registry import task_spec
+from contactbench.envs.registry import check_env_kwargs, task_spec
 from contactbench.envs.spec import CurriculumSpec, TaskSpec
 from contactbench.policies.methods import METHODS
 from contactbench.policies.networks import PointNetConfig
@@ -152,6 +152,12 @@ class TrainConfig:
         return d
 
 
+#: The env arguments training sets itself, and the option that sets each.
+TRAIN_SETS: Mapping[str, str] = MappingProxyType({
+    "split": "the train split (always)", "perturbation": "--perturbation",
+    "obs_features": "--method", "action_mode": "--method"})
+
+
 def make_config(env_id: str, method: str, budget: str, seed: int, *,
                 env_kwargs: Mapping[str, Any] | None = None,
                 perturbation: str = "narrow", horizon: int | None = None) -> TrainConfig:
@@ -161,6 +167,7 @@ def make_config(env_id: str, method: str, budget: str, seed: int, *,
         raise ValueError(f"method must be one of {sorted(METHODS)}; got {method!r}")
     if budget not in BUDGETS:
         raise ValueError(f"budget must be one of {sorted(BUDGETS)}; got {budget!r}")
+    check_env_kwargs(env_id, env_kwargs or {}, TRAIN_SETS)
     if budget == "smoke" and horizon is None:
         horizon = SMOKE_HORIZON
     return TrainConfig(env_id, method, BUDGETS[budget], int(seed), PPOConfig.for_task(spec),

@@ -71,7 +71,8 @@ def build_models(obs: TensorDict, num_actions: int, ppo: PPOConfig
     return actor, critic, groups
 
 
-def _make_env_fn(cfg: TrainConfig) -> Callable[[], gym.Env]:
+def env_factory(cfg: TrainConfig) -> Callable[[], gym.Env]:
+    """A picklable ``() -> env`` of the training env of ``cfg``."""
     m = METHODS[cfg.method]
     kwargs = dict(cfg.env_kwargs)
 
@@ -86,7 +87,7 @@ def _make_env_fn(cfg: TrainConfig) -> Callable[[], gym.Env]:
 
 def make_vec_env(cfg: TrainConfig) -> gym.vector.VectorEnv:
     """``num_envs`` copies, one process each (in-process for a single env)."""
-    fns = [_make_env_fn(cfg)] * cfg.budget.num_envs
+    fns = [env_factory(cfg)] * cfg.budget.num_envs
     mode = gym.vector.AutoresetMode.SAME_STEP
     if cfg.budget.num_envs == 1:
         return gym.vector.SyncVectorEnv(fns, autoreset_mode=mode)
@@ -350,5 +351,5 @@ def load_trained(directory: str | Path, checkpoint: str | Path | None = None) ->
 
 
 __all__ = ["CURVE_FIELDS", "ENTRY_POINT", "TrainedPolicy", "Trainer", "build_models",
-           "checkpoint_iteration", "checkpoint_level", "checkpoints", "load_trained",
+           "checkpoint_iteration", "checkpoint_level", "checkpoints", "env_factory", "load_trained",
            "make_vec_env", "obs_td", "read_curve"]

@@ -193,7 +193,7 @@ def test_other_settings_in_the_same_folder_are_refused(reference) -> None:
     (["--env", ENV, "--episodes", "0"], "episodes must be an integer >= 1"),
     (["--env", ENV, "--env-kwargs", "{bad"], "--env-kwargs must be a JSON object"),
     (["--env", ENV, "--env-kwargs", '{"colour": 1}'], "takes no keyword arguments"),
-    (["--env", ENV, "--env-kwargs", '{"nominal": "online"}'], "are set by generate"),
+    (["--env", ENV, "--env-kwargs", '{"nominal": "online"}'], "are set for you; use --split"),
     (["--env", ENV, "--policy", "no/such/dir"], "policy must be 'open-loop'"),
     (["--env", ENV, "--executor", "dask"], "executor must be one of"),
     (["--env", ENV, "--ray-address", "auto"], "--ray-address needs --executor ray"),

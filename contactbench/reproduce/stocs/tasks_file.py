@@ -133,6 +133,8 @@ def select_tasks(tasks: Sequence[StocsTask], names: str | Sequence[str] | None
         else:
             close = difflib.get_close_matches(n, list(by_name), n=3)
             hint = f" (did you mean {', '.join(map(repr, close))}?)" if close else ""
+            if n.endswith((".yaml", ".yml", ".json")):
+                hint = " (a tasks file is passed with --tasks-file)"
             raise ValueError(f"unknown task {n!r}{hint}; pass names from: "
                              f"{', '.join(by_name)} (or 'all', '4.1', '4.2', "
                              f"'{USER_TABLE}')")
