@@ -218,12 +218,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--timeout", type=float, default=None,
                     help="seconds allowed for one module's `mutmut run`")
     ap.add_argument("--list", action="store_true", help="print the modules and their tests")
+    ap.add_argument("--report-only", action="store_true",
+                    help="mutate nothing; write the report of the results in --workdir")
     args = ap.parse_args(argv)
     if args.list:
         for m, t in MODULES.items():
             print(m, " ".join(t))
         return
-    modules = args.modules or list(MODULES)
+    modules = [] if args.report_only else (args.modules or list(MODULES))
     if args.tests and len(modules) != 1:
         ap.error("--tests goes with exactly one module")
     unknown = [m for m in modules if m not in MODULES and not args.tests]
