@@ -38,7 +38,8 @@ ROOT = Path(__file__).resolve().parent.parent
 
 #: The core modules and the tests that are meant to kill their mutants.
 MODULES: dict[str, tuple[str, ...]] = {
-    "contactbench/planners/stocs/check.py": ("tests/planners/test_stocs.py",),
+    "contactbench/planners/stocs/check.py": ("tests/planners/test_stocs.py",
+                                             "tests/planners/test_stocs_check.py"),
     "contactbench/leaderboard/protocol.py": ("tests/leaderboard/test_protocol_scoring.py",
                                              "tests/leaderboard/test_protocol_counts.py"),
     "contactbench/leaderboard/scoring.py": ("tests/leaderboard/test_protocol_scoring.py",),

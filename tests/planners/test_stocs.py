@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from contactbench.geometry import PointCloud, build_sdf, surface_points
+from contactbench.geometry import PointCloud, surface_points
 from contactbench.geometry.transforms import pose_distance, quat_to_matrix
 from contactbench.planners import sip
 from contactbench.planners.result import PlanStatus
@@ -23,14 +23,6 @@ from contactbench.planners.stocs.check import check_trajectory
 
 A = 0.05  # cube edge, m
 MASS = 0.1
-
-
-@pytest.fixture(scope="module")
-def floor_sdf():
-    slab = trimesh.creation.box(extents=[0.6, 0.6, 0.1])
-    slab.apply_translation([0, 0, -0.05])
-    return build_sdf(slab, 5e-3, bounds=np.array([[-0.2, -0.2, -0.04], [0.2, 0.2, 0.12]]),
-                     cache=False)
 
 
 def _cube_push(floor_sdf, **overrides) -> StocsProblem:
