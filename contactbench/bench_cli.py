@@ -311,4 +311,54 @@ def bench_stocs_suite(
         raise typer.Exit(EXIT_INTERRUPTED)
 
 
+@bench_app.command("train")
+def bench_train(
+    env_id: Annotated[str, typer.Option("--env", help="Env id, e.g. contactbench/Insert-v0.")],
+    method: Annotated[str, typer.Option(
+        help="rl, rrl, pcip, pcip-np, pcip-nc or pcip-nw (thesis Table 7.3).")] = "pcip",
+    iterations: Annotated[int, typer.Option(min=1, help="PPO iterations timed.")] = 3,
+    budget: Annotated[str, typer.Option(help="Budget whose env count and horizon are used.")]
+    = "cpu-small",
+    num_envs: Annotated[int | None, typer.Option(
+        "--num-envs", min=1, help="Env processes (default: the budget's).")] = None,
+    json_path: Annotated[Path | None, typer.Option(
+        "--json", help="Write {train_steps_per_s, raw_steps_per_s, ...} here.")] = None,
+) -> None:
+    """Training env steps per second beside the same vector env's raw rate, in one run."""
+    from rich.progress import Progress
+
+    from contactbench.console import requires_extra
+    from contactbench.geometry.benchmark import machine_info
+
+    with requires_extra("train"):
+        from contactbench.policies.throughput import train_throughput
+
+    check_env_ids(env_id)
+    with Progress(console=console, transient=True) as progress:
+        bar = progress.add_task("raw vector env", total=None)
+
+        def step(label: str) -> None:
+            progress.update(bar, advance=1, description=label)
+
+        try:
+            r = train_throughput(env_id, method, iterations=iterations, budget=budget,
+                                 num_envs=num_envs, progress=step)
+        except ValueError as exc:
+            progress.stop()
+            fail(str(exc))
+    table = Table(title=f"{method} on {env_id}: {r['num_envs']} env processes, "
+                        f"{r['env_steps']} env steps ({iterations} iterations)")
+    for col in ("", "env steps/s"):
+        table.add_column(col, justify="left" if not col else "right")
+    table.add_row("raw vector env, random actions (two runs)",
+                  f"{r['raw_steps_per_s']:.0f} ({', '.join(f'{x:.0f}' for x in r['raw_runs'])})")
+    table.add_row("training loop", f"{r['train_steps_per_s']:.0f}")
+    table.add_row("training / raw", f"{100 * r['ratio']:.0f}%")
+    console.print(table)
+    console.print("training time per phase: " + ", ".join(
+        f"{k.removesuffix('_s')} {100 * v:.0f}%" for k, v in r["phase_share"].items()))
+    r["machine"] = machine_info()
+    write_json(console, json_path, r)
+
+
 # -- eval ----------------------------------------------------------------------------------

@@ -40,6 +40,11 @@ ENTRY_POINT = "contactbench.policies.runner:load_trained"
 CURVE_FIELDS = ("iteration", "env_steps", "wall_s", "episodes", "success_rate", "mean_reward",
                 "value_loss", "surrogate_loss", "entropy", "learning_rate", "policy_std",
                 "curriculum_level")
+#: Where a training iteration's time goes (``Trainer.timings``): action sampling, the
+#: vector env's step (with its autoresets and inter-process transfer), building the
+#: observation batch and filling the rollout storage, the return computation plus the PPO
+#: update, and the curve / checkpoint writing.
+TIMING_PHASES = ("policy_s", "env_s", "storage_s", "update_s", "bookkeeping_s")
 # The level's key in older checkpoints and curves; resume still reads them.
 _OLD_LEVEL_KEY = "curriculum_depth"
 
@@ -129,6 +134,8 @@ class Trainer:
     def __init__(self, cfg: TrainConfig, out: Path,
                  progress: Callable[[dict[str, Any]], None] | None = None) -> None:
         self.cfg, self.out, self.progress = cfg, Path(out), progress
+        #: Seconds spent per phase of the iterations run by this object, and their env steps.
+        self.timings: dict[str, float] = dict.fromkeys((*TIMING_PHASES, "env_steps"), 0.0)
         self.out.mkdir(parents=True, exist_ok=True)
         self._check_config()
 
@@ -194,14 +201,18 @@ class Trainer:
         alg.train_mode()
         row: dict[str, Any] = {}
         t0 = time.perf_counter() - wall0
+        clock = self.timings
         for it in range(start, cfg.budget.iterations):
             drop = torch.zeros(horizon, n, dtype=torch.bool)
             ends: list[tuple[bool, bool]] = []
             rewards = []
             with torch.inference_mode():
                 for t in range(horizon):
+                    t_a = time.perf_counter()
                     actions = alg.act(obs)
+                    t_b = time.perf_counter()
                     obs_np, rew, term, trunc, infos = vec.step(actions.numpy())
+                    t_c = time.perf_counter()
                     dones = np.logical_or(term, trunc)
                     obs = obs_td(obs_np, n)
                     extras = {"time_outs": torch.as_tensor(trunc & ~term, dtype=torch.float32)}
@@ -211,8 +222,15 @@ class Trainer:
                     drop[t] = torch.as_tensor(_drop_flags(infos, dones, n))
                     ends.extend(_episode_ends(infos, dones))
                     rewards.append(np.asarray(rew, dtype=np.float64))
+                    clock["policy_s"] += t_b - t_a
+                    clock["env_s"] += t_c - t_b
+                    clock["storage_s"] += time.perf_counter() - t_c
+                t_u = time.perf_counter()
                 alg.compute_returns(obs, drop)
             losses, stats = alg.update()
+            clock["update_s"] += time.perf_counter() - t_u
+            clock["env_steps"] += n * horizon
+            t_k = time.perf_counter()
             valid = [ok for ok, bad in ends if not bad]
             rate = float(np.mean(valid)) if valid else None
             if curriculum is not None and level is not None:
@@ -229,6 +247,7 @@ class Trainer:
             last = it + 1 == cfg.budget.iterations
             if last or (it + 1) % cfg.budget.checkpoint_every == 0:
                 self._save(alg, it + 1, level, row["wall_s"], norm)
+            clock["bookkeeping_s"] += time.perf_counter() - t_k
             if self.progress is not None:
                 self.progress(row)
         self.plot()
@@ -350,6 +369,6 @@ def load_trained(directory: str | Path, checkpoint: str | Path | None = None) ->
                          method.action_mode, dict(raw.get("env_kwargs", {})))
 
 
-__all__ = ["CURVE_FIELDS", "ENTRY_POINT", "TrainedPolicy", "Trainer", "build_models",
-           "checkpoint_iteration", "checkpoint_level", "checkpoints", "env_factory", "load_trained",
-           "make_vec_env", "obs_td", "read_curve"]
+__all__ = ["CURVE_FIELDS", "ENTRY_POINT", "TIMING_PHASES", "TrainedPolicy", "Trainer",
+           "build_models", "checkpoint_iteration", "checkpoint_level", "checkpoints",
+           "env_factory", "load_trained", "make_vec_env", "obs_td", "read_curve"]
