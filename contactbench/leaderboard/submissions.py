@@ -229,6 +229,10 @@ def check_docs(protocol: Protocol, runs: Sequence[tuple[int, Sequence[Any]]],
             if key in by_key:
                 raise SubmissionError(f"runs[{i}] has two results for condition {key}; pass "
                                       "one results doc per condition")
+            if doc["env_spec"].get("id", env_id) != env_id:
+                raise SubmissionError(f"runs[{i}].results[{j}]: env_spec id "
+                                      f"{doc['env_spec']['id']!r} disagrees with the file's "
+                                      f"env_id {env_id!r}")
             kwargs = dict(doc["env_spec"].get("kwargs", {}))
             if kwargs.get("split", doc["split"]) != doc["split"] or \
                     kwargs.get("perturbation", doc["perturbation"]) != doc["perturbation"]:

@@ -174,15 +174,18 @@ def test_content_hash_ignores_timing_but_not_what_the_score_depends_on():
     assert content_hash(INSERT, [_doc((0, "train", "none"), name="q")]) != base
 
 
-def test_content_hash_sorts_ties_by_their_whole_json():
-    # Same seed and condition: the policy dicts decide (key order must not).
-    a = (0, {"split": "train", "perturbation": "none", "policy": {"z": 1, "a": 2},
-             "episodes": []})
-    b = (0, {"split": "train", "perturbation": "none", "policy": {"a": 1, "z": 2},
-             "episodes": []})
-    # Sorted JSON: '{"a": 1, "z": 2}' (b) < '{"a": 2, "z": 1}' (a).
-    blob = ('["e",[[0,"train","none",{"a":1,"z":2},[]],[0,"train","none",{"a":2,"z":1},[]]]]')
-    assert content_hash("e", [a, b]) == hashlib.sha256(blob.encode()).hexdigest()
+def test_content_hash_does_not_depend_on_key_order_within_a_doc():
+    # Same seed and condition (only a direct call can tie): the policy objects decide the
+    # order, compared as sorted JSON, '{"a": 1, "z": 1}' < '{"b": 0}', whatever order
+    # the first one's keys came in.
+    def doc(policy: dict) -> tuple[int, dict]:
+        return 0, {"split": "train", "perturbation": "none", "policy": policy, "episodes": []}
+
+    blob = '["e",[[0,"train","none",{"a":1,"z":1},[]],[0,"train","none",{"b":0},[]]]]'
+    want = hashlib.sha256(blob.encode()).hexdigest()
+    assert content_hash("e", [doc({"z": 1, "a": 1}), doc({"b": 0})]) == want
+    assert content_hash("e", [doc({"a": 1, "z": 1}), doc({"b": 0})]) == want
+    assert content_hash("e", [doc({"b": 0}), doc({"z": 1, "a": 1})]) == want
 
 
 # -- the payload's runs --------------------------------------------------------------------
@@ -302,6 +305,14 @@ def test_env_spec_kwargs_must_agree_with_the_file(field, value):
     docs[1]["env_spec"]["kwargs"][field] = value          # docs[1] is train/narrow
     assert str(_refused(check_docs, SMOKE, [(0, docs)])) == (
         "runs[0].results[1]: env_spec kwargs disagree with the file's split / perturbation")
+
+
+def test_env_spec_id_must_agree_with_the_files_env_id():
+    docs = make_docs(INSERT, RATES)
+    docs[2]["env_spec"]["id"] = "contactbench/Pivot-v0"
+    assert str(_refused(check_docs, SMOKE, [(0, docs)])) == (
+        "runs[0].results[2]: env_spec id 'contactbench/Pivot-v0' disagrees with the file's "
+        "env_id 'contactbench/Insert-v0'")
 
 
 def test_env_spec_without_split_kwargs_or_without_kwargs_is_accepted():
@@ -562,6 +573,8 @@ def test_verified_docs_off_protocol_leave_the_entry_pending(db_url):
     docs = make_docs(INSERT, RATES)[:5]
     outcome = SimpleNamespace(failure=None, docs=tuple(docs), policy_name=None)
     err = _refused(finish_verified, store, entry_id, protocol, outcome)
-    assert "missing ['test/wide']" in str(err)
+    assert str(err) == ("runs[0] (training seed 0) must cover every condition of protocol "
+                        "smoke-1 once: missing ['test/wide']; `GET /api/protocols` lists the "
+                        "eval commands")
     assert store.get(entry_id).status == "pending"
     store.close()
