@@ -38,7 +38,12 @@ from gymnasium.error import ResetNeeded
 
 from contactbench.envs import features as F
 from contactbench.envs.context import PERTURBATIONS, SPLITS, check_choice
-from contactbench.envs.nominal import NominalTrajectory
+from contactbench.envs.nominal import (
+    MultiArmNominal,
+    NominalTrajectory,
+    arm_nominal,
+    nominal_arms,
+)
 from contactbench.envs.providers import make_provider
 from contactbench.envs.sim.backend import PhysicsConfig, SimBackend
 from contactbench.envs.sim.bimanual import Bimanual
@@ -134,85 +139,6 @@ class StepInfo(TypedDict, total=False):
     reward_control: float
     reward_track: float
     reward_task: float
-
-
-@dataclass(frozen=True, eq=False)
-class MultiArmNominal(NominalTrajectory):
-    """A nominal trajectory of two or more arms: the per-arm fields carry an arm axis.
-
-    The other fields are :class:`~contactbench.envs.nominal.NominalTrajectory`'s,
-    shared by the arms; ``contact_points`` are in the first arm's nominal
-    end-effector frame.
-
-    Attributes
-    ----------
-    ee_poses, command_poses : (K, A, 7) float64
-        Each arm's nominal end-effector pose and impedance set-point, world.
-    command_twists : (K, A, 6) float64
-        Each arm's set-point twist over step k, world.
-    wrenches : (K, A, 3, 6) float64
-        Each arm's right finger, left finger and wrist wrench, in that arm's
-        nominal end-effector frame.
-    """
-
-    def __post_init__(self) -> None:
-        ee = np.asarray(self.ee_poses, dtype=np.float64)
-        if ee.ndim != 3 or ee.shape[1] < 2 or ee.shape[2] != 7:
-            raise ValueError("a MultiArmNominal's ee_poses are (K, arms, 7) with two or more "
-                             f"arms; got {ee.shape} (one arm: NominalTrajectory)")
-        k, arms = ee.shape[:2]
-        per_arm = {"ee_poses": (k, arms, 7), "command_poses": (k, arms, 7),
-                   "command_twists": (k, arms, 6), "wrenches": (k, arms, 3, 6)}
-        for name, shape in per_arm.items():
-            arr = np.asarray(getattr(self, name), dtype=np.float64)
-            if arr.shape != shape or not np.all(np.isfinite(arr)):
-                raise ValueError(f"nominal {name} must be finite with shape {shape} (K, arms, "
-                                 f"...); got {arr.shape}")
-            object.__setattr__(self, name, arr)
-        # The shared fields get NominalTrajectory's own checks and conversions.
-        first = self.arm(0)
-        for name in ("object_poses", "contact_points", "contact_mask", "goal"):
-            object.__setattr__(self, name, getattr(first, name))
-
-    @property
-    def arms(self) -> int:
-        return int(self.ee_poses.shape[1])
-
-    def arm(self, i: int) -> NominalTrajectory:
-        """Arm ``i``'s one-arm view: its own poses, twists and wrenches, the shared rest."""
-        return NominalTrajectory(
-            dt=self.dt, ee_poses=np.ascontiguousarray(self.ee_poses[:, i]),
-            command_poses=np.ascontiguousarray(self.command_poses[:, i]),
-            command_twists=np.ascontiguousarray(self.command_twists[:, i]),
-            object_poses=self.object_poses, contact_points=self.contact_points,
-            contact_mask=self.contact_mask, wrenches=np.ascontiguousarray(self.wrenches[:, i]),
-            goal=self.goal, provenance=self.provenance)
-
-
-def arm_nominal(*, ee_poses: np.ndarray, command_poses: np.ndarray,
-                command_twists: np.ndarray, wrenches: np.ndarray,
-                **shared: Any) -> NominalTrajectory:
-    """A nominal from per-arm fields with an arm axis: one arm's, or a :class:`MultiArmNominal`.
-
-    Parameters
-    ----------
-    ee_poses, command_poses : (K, A, 7)
-    command_twists : (K, A, 6)
-    wrenches : (K, A, 3, 6)
-    shared
-        The other :class:`~contactbench.envs.nominal.NominalTrajectory` fields.
-    """
-    fields = {"ee_poses": ee_poses, "command_poses": command_poses,
-              "command_twists": command_twists, "wrenches": wrenches}
-    if np.shape(ee_poses)[1:2] == (1,):
-        return NominalTrajectory(**{k: np.asarray(v)[:, 0] for k, v in fields.items()},
-                                 **shared)
-    return MultiArmNominal(**fields, **shared)
-
-
-def nominal_arms(nominal: NominalTrajectory) -> int:
-    """How many arms a nominal drives."""
-    return nominal.arms if isinstance(nominal, MultiArmNominal) else 1
 
 
 @dataclass(frozen=True)

@@ -40,6 +40,16 @@ def to_jsonable(obj: Any) -> Any:
 PLAN_STATUSES = ("SUCCESS", "INFEASIBLE", "NOT_CONVERGED", "TIMEOUT")
 
 
+def _set_arrays(obj: Any, shapes: Mapping[str, tuple[int, ...]], layout: str = "") -> None:
+    """Each named field of ``obj`` as a finite float64 array of its shape, or ValueError."""
+    for name, shape in shapes.items():
+        arr = np.asarray(getattr(obj, name), dtype=np.float64)
+        if arr.shape != shape or not np.all(np.isfinite(arr)):
+            raise ValueError(f"nominal {name} must be finite with shape {shape}{layout}; got "
+                             f"{arr.shape}")
+        object.__setattr__(obj, name, arr)
+
+
 @dataclass(frozen=True)
 class Provenance:
     """Who planned a nominal, with what, and how it went.
@@ -128,12 +138,7 @@ class NominalTrajectory:
                   "object_poses": (k, 7), "wrenches": (k, 3, 6), "goal": (7,)}
         if k < 1:
             raise ValueError("a nominal trajectory needs at least one step")
-        for name, shape in shapes.items():
-            arr = np.asarray(getattr(self, name), dtype=np.float64)
-            if arr.shape != shape or not np.all(np.isfinite(arr)):
-                raise ValueError(f"nominal {name} must be finite with shape {shape}; got "
-                                 f"{arr.shape}")
-            object.__setattr__(self, name, arr)
+        _set_arrays(self, shapes)
         cp = np.asarray(self.contact_points, dtype=np.float32)
         cm = np.asarray(self.contact_mask, dtype=np.float32)
         if cp.ndim != 3 or cp.shape[0] != k or cp.shape[2] != 3 or cm.shape != cp.shape[:2]:
@@ -153,5 +158,79 @@ class NominalTrajectory:
                 "contact_mask": self.contact_mask, "wrenches": self.wrenches, "goal": self.goal}
 
 
-__all__ = ["CONTACT_DISTANCE_M", "PLAN_STATUSES", "NominalTrajectory", "Provenance",
-           "to_jsonable"]
+@dataclass(frozen=True, eq=False)
+class MultiArmNominal(NominalTrajectory):
+    """A nominal trajectory of two or more arms: the per-arm fields carry an arm axis.
+
+    The other fields are :class:`~contactbench.envs.nominal.NominalTrajectory`'s,
+    shared by the arms; ``contact_points`` are in the first arm's nominal
+    end-effector frame.
+
+    Attributes
+    ----------
+    ee_poses, command_poses : (K, A, 7) float64
+        Each arm's nominal end-effector pose and impedance set-point, world.
+    command_twists : (K, A, 6) float64
+        Each arm's set-point twist over step k, world.
+    wrenches : (K, A, 3, 6) float64
+        Each arm's right finger, left finger and wrist wrench, in that arm's
+        nominal end-effector frame.
+    """
+
+    def __post_init__(self) -> None:
+        ee = np.asarray(self.ee_poses, dtype=np.float64)
+        if ee.ndim != 3 or ee.shape[1] < 2 or ee.shape[2] != 7:
+            raise ValueError("a MultiArmNominal's ee_poses are (K, arms, 7) with two or more "
+                             f"arms; got {ee.shape} (one arm: NominalTrajectory)")
+        k, arms = ee.shape[:2]
+        per_arm = {"ee_poses": (k, arms, 7), "command_poses": (k, arms, 7),
+                   "command_twists": (k, arms, 6), "wrenches": (k, arms, 3, 6)}
+        _set_arrays(self, per_arm, " (K, arms, ...)")
+        # The shared fields get NominalTrajectory's own checks and conversions.
+        first = self.arm(0)
+        for name in ("object_poses", "contact_points", "contact_mask", "goal"):
+            object.__setattr__(self, name, getattr(first, name))
+
+    @property
+    def arms(self) -> int:
+        return int(self.ee_poses.shape[1])
+
+    def arm(self, i: int) -> NominalTrajectory:
+        """Arm ``i``'s one-arm view: its own poses, twists and wrenches, the shared rest."""
+        return NominalTrajectory(
+            dt=self.dt, ee_poses=np.ascontiguousarray(self.ee_poses[:, i]),
+            command_poses=np.ascontiguousarray(self.command_poses[:, i]),
+            command_twists=np.ascontiguousarray(self.command_twists[:, i]),
+            object_poses=self.object_poses, contact_points=self.contact_points,
+            contact_mask=self.contact_mask, wrenches=np.ascontiguousarray(self.wrenches[:, i]),
+            goal=self.goal, provenance=self.provenance)
+
+
+def arm_nominal(*, ee_poses: np.ndarray, command_poses: np.ndarray,
+                command_twists: np.ndarray, wrenches: np.ndarray,
+                **shared: Any) -> NominalTrajectory:
+    """A nominal from per-arm fields with an arm axis: one arm's, or a :class:`MultiArmNominal`.
+
+    Parameters
+    ----------
+    ee_poses, command_poses : (K, A, 7)
+    command_twists : (K, A, 6)
+    wrenches : (K, A, 3, 6)
+    shared
+        The other :class:`~contactbench.envs.nominal.NominalTrajectory` fields.
+    """
+    fields = {"ee_poses": ee_poses, "command_poses": command_poses,
+              "command_twists": command_twists, "wrenches": wrenches}
+    if np.shape(ee_poses)[1:2] == (1,):
+        return NominalTrajectory(**{k: np.asarray(v)[:, 0] for k, v in fields.items()},
+                                 **shared)
+    return MultiArmNominal(**fields, **shared)
+
+
+def nominal_arms(nominal: NominalTrajectory) -> int:
+    """How many arms a nominal drives."""
+    return nominal.arms if isinstance(nominal, MultiArmNominal) else 1
+
+
+__all__ = ["CONTACT_DISTANCE_M", "PLAN_STATUSES", "MultiArmNominal", "NominalTrajectory",
+           "Provenance", "arm_nominal", "nominal_arms", "to_jsonable"]

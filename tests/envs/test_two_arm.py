@@ -11,8 +11,7 @@ import pytest
 from gymnasium.error import ResetNeeded
 
 import tests.envs.test_registry_harness as harness
-from contactbench.envs.base import MultiArmNominal, arm_nominal
-from contactbench.envs.nominal import NominalTrajectory
+from contactbench.envs.nominal import MultiArmNominal, NominalTrajectory, arm_nominal
 from contactbench.envs.sim.bimanual import BIMANUAL_LAYOUT, Bimanual
 from contactbench.envs.sim.bullet import PybulletWorld
 from contactbench.envs.sim.panda import ARM_JOINTS, FINGER_JOINTS, Panda

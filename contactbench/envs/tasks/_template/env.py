@@ -19,9 +19,9 @@ from typing import Any, ClassVar
 import numpy as np
 
 from contactbench.envs import features as F
-from contactbench.envs.base import EpisodeSetup, NominalTaskEnv, RewardWeights, arm_nominal
+from contactbench.envs.base import EpisodeSetup, NominalTaskEnv, RewardWeights
 from contactbench.envs.context import Uniform, draw, uniform
-from contactbench.envs.nominal import NominalTrajectory, Provenance
+from contactbench.envs.nominal import NominalTrajectory, Provenance, arm_nominal
 from contactbench.envs.sim.backend import Shape
 from contactbench.envs.sim.panda import PAD_TIP
 from contactbench.envs.sim.scene import ParkedVariants, add_table, park_position
