@@ -225,3 +225,23 @@ def test_pose_excess_by_hand(trans, ang, want):
     pose = np.array([trans, 0, 0, 0, 0, half, np.cos(ang / 2)])
     got = _pose_excess(np.array([0, 0, 0, 0, 0, 0, 1.0]), pose, 1e-3)
     assert got == pytest.approx(want, abs=1e-12)
+
+
+def test_a_spin_up_by_floor_friction_balances_the_quasi_dynamic_torque(floor_sdf):
+    # Spinning up about z at w = 1 rad/s in one step asks for I w / dt =
+    # (0.1 * 0.05^2 / 6) * 1 / 0.1 = 4.17e-4 N m. Floor friction at each corner r, along
+    # (-r_y, r_x) with magnitude tau / (4 |r|), gives tau / 4 each about z, and cancels in
+    # force and in x / y torque. The corners move at w x r, along their friction: power
+    # (tau / (4 |r|)) * w |r| = tau w / 4 per corner. The cube sits 5 cm off the origin so
+    # that velocities taken about the world origin would differ.
+    prob = _problem(floor_sdf, start=(0.05, 0, 0))
+    w_z, mg4 = 1.0, prob.mass * GRAVITY / 4
+    tau = prob.inertia[2, 2] * w_z / DT
+    forces = [[-c[1] * tau / (4 * (c[:2] @ c[:2])), c[0] * tau / (4 * (c[:2] @ c[:2])), mg4]
+              for c in CORNERS]
+    traj = _traj(prob, [0.05, 0, 0], forces)
+    traj = dataclasses.replace(traj, angular_velocity=np.tile([0, 0, w_z], (KNOTS, 1)))
+    rep = check_trajectory(prob, traj)
+    assert tau == pytest.approx(4.1667e-4, rel=1e-4)
+    assert rep.balance_residual == pytest.approx(0.0, abs=1e-12)
+    assert rep.friction_power == pytest.approx(tau * w_z / 4, rel=1e-9)
