@@ -50,7 +50,7 @@ MODULES: dict[str, tuple[str, ...]] = {
                                      "tests/geometry/test_sdf_crop.py"),
     "contactbench/geometry/_kernels.py": ("tests/geometry/test_sdf.py",
                                           "tests/geometry/test_queries.py"),
-    "contactbench/datasets/verify.py": ("tests/datasets",),
+    "contactbench/datasets/verify.py": ("tests/datasets/test_verify_rules.py",),
     "contactbench/envs/tasks/insert/env.py": ("tests/envs/test_insert_env.py",
                                               "tests/envs/test_boundaries.py"),
     "contactbench/envs/tasks/pivot/env.py": ("tests/envs/test_pivot_env.py",

@@ -220,8 +220,11 @@ def _cb_episodes(root: Path, features: tuple[Feature, ...], counts: dict[str, An
         return
     if not cb.schema.remove_metadata().equals(CB_EPISODE_SCHEMA):
         problems.append(f"{CB_EPISODES_PATH}: schema differs from contactbench's")
-    elif sorted(cb.column("episode_index").to_pylist(), key=str) != list(range(n)):
-        problems.append(f"{CB_EPISODES_PATH}: episode indices are not 0..{n - 1}")
+    else:
+        # A permutation of 0..n-1 (set and length: a None or a duplicate breaks it, never raises).
+        idx = cb.column("episode_index").to_pylist()
+        if len(idx) != n or set(idx) != set(range(n)):
+            problems.append(f"{CB_EPISODES_PATH}: episode indices are not 0..{n - 1}")
 
 
 def summary(path: str | Path | Dataset) -> dict[str, Any]:
