@@ -321,6 +321,12 @@ def bench_train(
     = "cpu-small",
     num_envs: Annotated[int | None, typer.Option(
         "--num-envs", min=1, help="Env processes (default: the budget's).")] = None,
+    rollout_threads: Annotated[int | None, typer.Option(
+        "--rollout-threads", min=1, help="Torch threads while acting (default: train's).")]
+    = None,
+    update_threads: Annotated[int | None, typer.Option(
+        "--update-threads", min=1, help="Torch threads in the PPO update (default: train's).")]
+    = None,
     json_path: Annotated[Path | None, typer.Option(
         "--json", help="Write {train_steps_per_s, raw_steps_per_s, ...} here.")] = None,
 ) -> None:
@@ -331,6 +337,7 @@ def bench_train(
     from contactbench.geometry.benchmark import machine_info
 
     with requires_extra("train"):
+        from contactbench.policies.runner import TorchThreads
         from contactbench.policies.throughput import train_throughput
 
     check_env_ids(env_id)
@@ -341,8 +348,11 @@ def bench_train(
             progress.update(bar, advance=1, description=label)
 
         try:
+            threads = None
+            if rollout_threads or update_threads:
+                threads = TorchThreads(rollout=rollout_threads, update=update_threads)
             r = train_throughput(env_id, method, iterations=iterations, budget=budget,
-                                 num_envs=num_envs, progress=step)
+                                 num_envs=num_envs, threads=threads, progress=step)
         except ValueError as exc:
             progress.stop()
             fail(str(exc))

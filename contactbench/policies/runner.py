@@ -11,11 +11,13 @@ The task's curriculum, when its spec has one, is driven through the env's
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
+import os
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -90,13 +92,35 @@ def env_factory(cfg: TrainConfig) -> Callable[[], gym.Env]:
     return make
 
 
+#: Thread-pool variables the env workers start with: one env per process already fills the
+#: cores, and idle BLAS / OpenMP threads spinning beside them only take cycles from the others.
+WORKER_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                      "NUMBA_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Processes spawned inside get one thread per pool (spawn copies ``os.environ``)."""
+    saved = {k: os.environ.get(k) for k in WORKER_THREAD_VARS}
+    os.environ.update(dict.fromkeys(WORKER_THREAD_VARS, "1"))
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def make_vec_env(cfg: TrainConfig) -> gym.vector.VectorEnv:
-    """``num_envs`` copies, one process each (in-process for a single env)."""
+    """``num_envs`` copies, one single-threaded process each (in-process for a single env)."""
     fns = [env_factory(cfg)] * cfg.budget.num_envs
     mode = gym.vector.AutoresetMode.SAME_STEP
     if cfg.budget.num_envs == 1:
         return gym.vector.SyncVectorEnv(fns, autoreset_mode=mode)
-    return gym.vector.AsyncVectorEnv(fns, autoreset_mode=mode, context="spawn")
+    with _single_threaded_children():
+        return gym.vector.AsyncVectorEnv(fns, autoreset_mode=mode, context="spawn")
 
 
 def _episode_ends(infos: dict[str, Any], dones: np.ndarray) -> list[tuple[bool, bool]]:
@@ -118,6 +142,30 @@ def _drop_flags(infos: dict[str, Any], dones: np.ndarray, n: int) -> np.ndarray:
     return flags
 
 
+@dataclass
+class TorchThreads:
+    """Torch's intra-op threads in the trainer's process, per phase (None: leave as is).
+
+    During the rollout the env workers fill the cores and the policy acts on a
+    batch of ``num_envs`` observations; during the update the workers wait.
+    """
+
+    rollout: int | None = None
+    update: int | None = None
+    _initial: int | None = field(default=None, repr=False)
+
+    def apply(self, phase: str) -> None:
+        n = self.rollout if phase == "rollout" else self.update
+        if n is not None:
+            if self._initial is None:
+                self._initial = torch.get_num_threads()
+            torch.set_num_threads(n)
+
+    def restore(self) -> None:
+        if self._initial is not None:
+            torch.set_num_threads(self._initial)
+
+
 class Trainer:
     """One training run in ``out``: resumable from its last checkpoint.
 
@@ -132,8 +180,10 @@ class Trainer:
     """
 
     def __init__(self, cfg: TrainConfig, out: Path,
-                 progress: Callable[[dict[str, Any]], None] | None = None) -> None:
+                 progress: Callable[[dict[str, Any]], None] | None = None,
+                 threads: TorchThreads | None = None) -> None:
         self.cfg, self.out, self.progress = cfg, Path(out), progress
+        self.threads = threads or TorchThreads()
         #: Seconds spent per phase of the iterations run by this object, and their env steps.
         self.timings: dict[str, float] = dict.fromkeys((*TIMING_PHASES, "env_steps"), 0.0)
         self.out.mkdir(parents=True, exist_ok=True)
@@ -172,6 +222,7 @@ class Trainer:
             return self._run(vec)
         finally:
             vec.close()
+            self.threads.restore()
 
     def _run(self, vec: gym.vector.VectorEnv) -> dict[str, Any]:
         cfg, ppo, curriculum = self.cfg, self.cfg.ppo, self.cfg.curriculum
@@ -203,6 +254,7 @@ class Trainer:
         t0 = time.perf_counter() - wall0
         clock = self.timings
         for it in range(start, cfg.budget.iterations):
+            self.threads.apply("rollout")
             drop = torch.zeros(horizon, n, dtype=torch.bool)
             ends: list[tuple[bool, bool]] = []
             rewards = []
@@ -227,6 +279,7 @@ class Trainer:
                     clock["storage_s"] += time.perf_counter() - t_c
                 t_u = time.perf_counter()
                 alg.compute_returns(obs, drop)
+            self.threads.apply("update")
             losses, stats = alg.update()
             clock["update_s"] += time.perf_counter() - t_u
             clock["env_steps"] += n * horizon
@@ -369,6 +422,6 @@ def load_trained(directory: str | Path, checkpoint: str | Path | None = None) ->
                          method.action_mode, dict(raw.get("env_kwargs", {})))
 
 
-__all__ = ["CURVE_FIELDS", "ENTRY_POINT", "TIMING_PHASES", "TrainedPolicy", "Trainer",
-           "build_models", "checkpoint_iteration", "checkpoint_level", "checkpoints",
+__all__ = ["CURVE_FIELDS", "ENTRY_POINT", "TIMING_PHASES", "TorchThreads", "TrainedPolicy",
+           "Trainer", "build_models", "checkpoint_iteration", "checkpoint_level", "checkpoints",
            "env_factory", "load_trained", "make_vec_env", "obs_td", "read_curve"]

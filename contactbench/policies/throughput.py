@@ -20,10 +20,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from contactbench.policies.config import make_config
-from contactbench.policies.runner import TIMING_PHASES, Trainer, make_vec_env
+from contactbench.policies.runner import TIMING_PHASES, TorchThreads, Trainer, make_vec_env
 
 
 def raw_rate(cfg, steps: int, seed: int = 0,
@@ -47,6 +46,7 @@ def raw_rate(cfg, steps: int, seed: int = 0,
 def train_throughput(env_id: str, method: str, *, iterations: int = 3, budget: str = "cpu-small",
                      num_envs: int | None = None, seed: int = 0,
                      env_kwargs: dict[str, Any] | None = None,
+                     threads: TorchThreads | None = None,
                      progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Training vs raw vector-env steps per second, measured in one run.
 
@@ -62,6 +62,8 @@ def train_throughput(env_id: str, method: str, *, iterations: int = 3, budget: s
         Override the budget's number of env processes.
     env_kwargs
         Extra env keyword arguments, as ``contactbench train --env-kwargs``.
+    threads
+        Torch threads of the trainer per phase (default: the trainer's).
 
     Returns
     -------
@@ -81,11 +83,9 @@ def train_throughput(env_id: str, method: str, *, iterations: int = 3, budget: s
         return lambda *_: progress(label) if progress is not None else None
 
     raw = [raw_rate(cfg, steps, seed, tick("raw"))]
-    threads = torch.get_num_threads()
     with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(cfg, Path(tmp) / "run", progress=tick("train"))
+        trainer = Trainer(cfg, Path(tmp) / "run", progress=tick("train"), threads=threads)
         trainer.run()
-    torch.set_num_threads(threads)
     raw.append(raw_rate(cfg, steps, seed + 1, tick("raw")))
     t = trainer.timings
     loop = sum(t[p] for p in TIMING_PHASES)
@@ -94,6 +94,7 @@ def train_throughput(env_id: str, method: str, *, iterations: int = 3, budget: s
     return {"env_id": env_id, "method": method, "num_envs": b.num_envs, "iterations": iterations,
             "env_steps": int(t["env_steps"]), "train_steps_per_s": train,
             "raw_steps_per_s": raw_mean, "raw_runs": raw, "ratio": train / raw_mean,
+            "threads": {"rollout": trainer.threads.rollout, "update": trainer.threads.update},
             "phases_s": {p: t[p] for p in TIMING_PHASES},
             "phase_share": {p: t[p] / loop for p in TIMING_PHASES}}
 
