@@ -245,10 +245,12 @@ class Trainer:
             if norm is not None and state.get("reward_norm"):
                 norm.load(state["reward_norm"])
             torch.set_rng_state(state["torch_rng"])
-            # Resumed episodes restart at the checkpoint with seeds drawn from it.
-            obs = obs_td(vec.reset(seed=cfg.seed + 7919 * start)[0], n)
         if level is not None:
             vec.call("set_curriculum_level", level)
+        if ckpts or level is not None:
+            # The level applies from the next reset on, so the first episodes start here;
+            # resumed ones restart at the checkpoint with seeds drawn from it.
+            obs = obs_td(vec.reset(seed=cfg.seed + 7919 * start)[0], n)
         alg.train_mode()
         row: dict[str, Any] = {}
         t0 = time.perf_counter() - wall0
