@@ -321,12 +321,12 @@ def bench_train(
     = "cpu-small",
     num_envs: Annotated[int | None, typer.Option(
         "--num-envs", min=1, help="Env processes (default: the budget's).")] = None,
-    rollout_threads: Annotated[int | None, typer.Option(
-        "--rollout-threads", min=1, help="Torch threads while acting (default: train's).")]
-    = None,
-    update_threads: Annotated[int | None, typer.Option(
-        "--update-threads", min=1, help="Torch threads in the PPO update (default: train's).")]
-    = None,
+    rollout_threads: Annotated[int, typer.Option(
+        "--rollout-threads", min=0,
+        help="Torch threads while acting (0: torch's default, one per core).")] = 1,
+    update_threads: Annotated[int, typer.Option(
+        "--update-threads", min=0,
+        help="Torch threads in the PPO update (0: torch's default).")] = 0,
     json_path: Annotated[Path | None, typer.Option(
         "--json", help="Write {train_steps_per_s, raw_steps_per_s, ...} here.")] = None,
 ) -> None:
@@ -348,9 +348,8 @@ def bench_train(
             progress.update(bar, advance=1, description=label)
 
         try:
-            threads = None
-            if rollout_threads or update_threads:
-                threads = TorchThreads(rollout=rollout_threads, update=update_threads)
+            threads = TorchThreads(rollout=rollout_threads or None,
+                                   update=update_threads or None)
             r = train_throughput(env_id, method, iterations=iterations, budget=budget,
                                  num_envs=num_envs, threads=threads, progress=step)
         except ValueError as exc:

@@ -147,10 +147,14 @@ class TorchThreads:
     """Torch's intra-op threads in the trainer's process, per phase (None: leave as is).
 
     During the rollout the env workers fill the cores and the policy acts on a
-    batch of ``num_envs`` observations; during the update the workers wait.
+    batch of ``num_envs`` observations, so the rollout takes one thread: with
+    torch's default (one per core) beside two env workers on 2 cores, PCIP on
+    Insert-v0 trained at 7 env steps/s against 49 with one thread (``bench
+    train``, BENCHMARKS.md). During the update the workers wait, and torch keeps
+    its default.
     """
 
-    rollout: int | None = None
+    rollout: int | None = 1
     update: int | None = None
     _initial: int | None = field(default=None, repr=False)
 
