@@ -46,10 +46,11 @@ MODULES: dict[str, tuple[str, ...]] = {
                                             "tests/leaderboard/test_scoring_values.py"),
     "contactbench/leaderboard/submissions.py": ("tests/leaderboard/test_protocol_counts.py",
                                                 "tests/leaderboard/test_submission_rules.py"),
-    "contactbench/geometry/sdf.py": ("tests/geometry/test_sdf.py",
-                                     "tests/geometry/test_sdf_crop.py"),
-    "contactbench/geometry/_kernels.py": ("tests/geometry/test_sdf.py",
-                                          "tests/geometry/test_queries.py"),
+    # test_sdf.py's 2 mm sphere fixture costs 3 s per mutant; these two kill as many.
+    # _kernels.py is not listed: all its functions are @njit, and mutmut 3 does not mutate
+    # decorated functions (tests/geometry/test_kernel_values.py pins them by hand).
+    "contactbench/geometry/sdf.py": ("tests/geometry/test_sdf_crop.py",
+                                     "tests/geometry/test_sdf_values.py"),
     "contactbench/datasets/verify.py": ("tests/datasets/test_verify_rules.py",),
     "contactbench/envs/tasks/insert/env.py": ("tests/envs/test_insert_env.py",
                                               "tests/envs/test_boundaries.py"),

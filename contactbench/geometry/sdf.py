@@ -38,6 +38,7 @@ to pass instead.
 from __future__ import annotations
 
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -402,7 +403,7 @@ def build_sdf(mesh: trimesh.Trimesh, resolution: float, *,
         if cache_path.is_file():
             try:
                 return SDFGrid.load(cache_path)
-            except (ValueError, OSError, EOFError):
+            except (ValueError, OSError, EOFError, zipfile.BadZipFile):
                 pass  # a stale or truncated entry is rebuilt and overwritten
 
     axes = [box[0, i] + resolution * np.arange(counts[i]) for i in range(3)]
