@@ -52,10 +52,8 @@ MODULES: dict[str, tuple[str, ...]] = {
     "contactbench/geometry/sdf.py": ("tests/geometry/test_sdf_crop.py",
                                      "tests/geometry/test_sdf_values.py"),
     "contactbench/datasets/verify.py": ("tests/datasets/test_verify_rules.py",),
-    "contactbench/envs/tasks/insert/env.py": ("tests/envs/test_insert_env.py",
-                                              "tests/envs/test_boundaries.py"),
-    "contactbench/envs/tasks/pivot/env.py": ("tests/envs/test_pivot_env.py",
-                                             "tests/envs/test_boundaries.py"),
+    "contactbench/envs/tasks/insert/env.py": ("tests/envs/test_insert_rules.py",),
+    "contactbench/envs/tasks/pivot/env.py": ("tests/envs/test_pivot_rules.py",),
     "contactbench/envs/base.py": ("tests/envs",),
     "contactbench/policies/runner.py": ("tests/policies",),
 }
