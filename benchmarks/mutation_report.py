@@ -54,7 +54,7 @@ MODULES: dict[str, tuple[str, ...]] = {
     "contactbench/datasets/verify.py": ("tests/datasets/test_verify_rules.py",),
     "contactbench/envs/tasks/insert/env.py": ("tests/envs/test_insert_rules.py",),
     "contactbench/envs/tasks/pivot/env.py": ("tests/envs/test_pivot_rules.py",),
-    "contactbench/envs/base.py": ("tests/envs",),
+    "contactbench/envs/base.py": ("tests/envs/test_base_rules.py",),
     "contactbench/policies/runner.py": ("tests/policies",),
 }
 

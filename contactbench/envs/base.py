@@ -392,6 +392,9 @@ class NominalTaskEnv(gym.Env):
             raise ValueError(f"{type(self).__name__}.reset() takes no options; got "
                              f"{sorted(options)}. The context is drawn from the seed: pass "
                              "seed=, and set the task's variants with gym.make keyword arguments")
+        # Until this reset finishes, the previous episode is gone: a reset that raises
+        # leaves nothing to step.
+        self.nominal = None
         super().reset(seed=seed)
         rng = self.np_random
         self.context = self._sample_context(rng)
@@ -444,8 +447,8 @@ class NominalTaskEnv(gym.Env):
 
     def _require_reset(self, call: str) -> None:
         if self.nominal is None:
-            raise ResetNeeded(f"{type(self).__name__}.{call}() before reset(): call reset() "
-                              "first")
+            raise ResetNeeded(f"{type(self).__name__}.{call}() before reset(), or after a "
+                              "reset() that raised: call reset() first")
 
     def step(self, action):
         self._require_reset("step")
