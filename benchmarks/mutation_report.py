@@ -55,7 +55,8 @@ MODULES: dict[str, tuple[str, ...]] = {
     "contactbench/envs/tasks/insert/env.py": ("tests/envs/test_insert_rules.py",),
     "contactbench/envs/tasks/pivot/env.py": ("tests/envs/test_pivot_rules.py",),
     "contactbench/envs/base.py": ("tests/envs/test_base_rules.py",),
-    "contactbench/policies/runner.py": ("tests/policies",),
+    "contactbench/policies/runner.py": ("tests/policies/test_runner_rules.py",
+                                        "tests/policies/test_drop_mask.py"),
 }
 
 #: mutmut's verdicts, in table order.
