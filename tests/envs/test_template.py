@@ -37,8 +37,8 @@ def test_template_fails_without_the_nominal():
 
 def test_step_before_reset_says_to_call_reset():
     env = gym.make(register_template(), disable_env_checker=True).unwrapped
-    with pytest.raises(ResetNeeded, match=r"PushCubeEnv\.step\(\) before reset\(\): call "
-                                          r"reset\(\) first"):
+    with pytest.raises(ResetNeeded, match=r"PushCubeEnv\.step\(\) before reset\(\), or after "
+                                          r"a reset\(\) that raised: call reset\(\) first"):
         env.step(np.zeros(7))
     env.reset(seed=0)
     env.step(np.zeros(7))  # fine once reset
