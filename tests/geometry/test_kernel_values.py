@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from contactbench.geometry import _kernels as K
+from tests.geometry.test_queries import _fps_reference
 
 
 def _packed(shape, field, grad=None) -> np.ndarray:
@@ -217,16 +218,6 @@ def test_farthest_point_sampling_on_a_line():
     np.testing.assert_array_equal(K.farthest_point_sampling(pts, 4, 0), [0, 3, 2, 1])
     # From 7: 0 (index 0), then 3 (min(3, 4) = 3 beats min(1, 6) = 1).
     np.testing.assert_array_equal(K.farthest_point_sampling(pts, 3, 3), [3, 0, 2])
-
-
-def _fps_reference(points, k, start):
-    chosen = [start]
-    d = np.linalg.norm(points - points[start], axis=1)
-    for _ in range(k - 1):
-        nxt = int(np.argmax(d))
-        chosen.append(nxt)
-        d = np.minimum(d, np.linalg.norm(points - points[nxt], axis=1))
-    return chosen
 
 
 def test_farthest_point_sampling_in_3d_matches_a_numpy_reference():
