@@ -426,8 +426,7 @@ def test_run_tasks_on_a_tiny_push_and_plot_it(tasks, tmp_path):
 def test_the_task_chooses_the_solver_settings(tasks, tmp_path, monkeypatch):
     (t,) = load_tasks(_write(tmp_path, _set(_minimal(), "mu_strategy", "monotone")))
     assert t.mu_strategy == "monotone"
-    assert tasks["tilted_hole_peg_insert"].mu_strategy == "monotone"
-    assert tasks["plane_box_push"].mu_strategy == "adaptive"
+    assert tasks["plane_box_push"].mu_strategy == "adaptive"  # the default
     seen = []
 
     assert tasks["curve_sphere_roll"].proximal_weight == 10.0
@@ -509,11 +508,11 @@ def test_cli_solver_settings_override_every_task(monkeypatch):
         return PlanResult(PlanStatus.TIMEOUT, None, {"outer_iters": 0, "time_s": 1.0}, ["x"])
 
     monkeypatch.setattr(stocs_run, "plan", spy)
-    args = ["reproduce", "stocs", "--tasks", "tilted_hole_peg_insert,plane_box_push",
+    args = ["reproduce", "stocs", "--tasks", "curve_sphere_roll,plane_box_push",
             "--time-limit", "5"]
     assert runner.invoke(app, args).exit_code == 0
-    assert seen == [("monotone", 0.0), ("adaptive", 0.0)]  # each task's own
+    assert seen == [("adaptive", 10.0), ("adaptive", 0.0)]  # each task's own
     seen.clear()
-    res = runner.invoke(app, [*args, "--mu-strategy", "adaptive", "--proximal-weight", "10"])
+    res = runner.invoke(app, [*args, "--mu-strategy", "monotone", "--proximal-weight", "3"])
     assert res.exit_code == 0, res.output
-    assert seen == [("adaptive", 10.0), ("adaptive", 10.0)]
+    assert seen == [("monotone", 3.0), ("monotone", 3.0)]

@@ -79,9 +79,15 @@ tasks:
     start: [-0.0025, 0.00433, 0.5235988]
     goal: [0.02, -0.034641, 0.5235988]
     settle: never
+    # Two fingers pinch the peg's sides 10 mm below its top. A push on the top face cannot
+    # hold the peg at rest anywhere in a slot this steep (mu_env 0.5 holds a peg on one wall
+    # up to 26.6 deg of incline; this slot descends at 60 deg), and knot 0 is at rest:
+    # with the push, the start could only lean on the lip inside its 1 mm relaxation and the
+    # goal only be held by jamming between both walls (benchmarks/stocs_rest_lp.py,
+    # BENCHMARKS.md).
     manipulator_contact:
-      points: [[0.008, 0.0, 0.08], [-0.008, 0.0, 0.08]]
-      normals: [[0.0, 0.0, -1.0], [0.0, 0.0, -1.0]]
+      points: [[0.014, 0.0, 0.07], [-0.014, 0.0, 0.07]]
+      normals: [[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]
     mu_env: 0.5
     mu_mnp: 1.0
     mass: 0.1
@@ -89,15 +95,15 @@ tasks:
     dt: 0.1
     dynamics: quasi_dynamic
     oracle: {d_min: 0.001, d_max: 0.01}
-    # Monotone: with adaptive the inner solves stall and end infeasible here (BENCHMARKS.md).
-    mu_strategy: monotone
     thesis: {points: 214, outer_iters: 4, index_points: 12.93, time_s: 40.11}
     source: "[thesis] Table 4.1 row 2, Fig. 4.3(b); shapes, poses and contact are ours"
     stand_in: >-
-      A 28 x 80 mm rectangular peg held at 30 deg and pushed along its axis into a 30 mm slot
+      A 28 x 80 mm rectangular peg held at 30 deg and moved along its axis into a 30 mm slot
       tilted 30 deg (1 mm clearance per side) in a 0.2 x 0.08 m block, both extruded along y;
       the thesis' peg and hole dimensions are not published.
-    notes: The manipulator pushes on the peg's top face (a 2-point patch).
+    notes: >-
+      The manipulator pinches the peg (two side contacts); the thesis' figure shows a push,
+      which no pose in this slot can resist at rest (see the comment above).
 
   - name: curve1_bean_slide
     table: "4.1"
