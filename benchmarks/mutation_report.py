@@ -19,11 +19,19 @@ that hangs the tests is caught), "suspicious" / "skipped" / "not checked" left o
 Slow: every mutant reruns the tests that reach the mutated function; on this
 project's 2-core machines a module of ~150 lines with a 30 s test file takes minutes,
 the env and training modules hours. Use --max-children for the worker count.
+
+Numba kernels (``NUMBA_MODULES``): mutmut 3 does not mutate decorated functions, so
+an all-``@njit`` module would have no mutants. For these the snapshot copy of the
+module has its numba decorator lines removed (``strip_numba``) and ``mutmut run``
+gets ``NUMBA_DISABLE_JIT=1``: the kernels' own source is mutated and tested as plain
+Python. What is scored is that source's arithmetic and control flow, not numba-only
+behaviour (fastmath reassociation, integer wrap-around, compile-time typing).
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import datetime as dt
 import json
 import os
@@ -47,17 +55,30 @@ MODULES: dict[str, tuple[str, ...]] = {
     "contactbench/leaderboard/submissions.py": ("tests/leaderboard/test_protocol_counts.py",
                                                 "tests/leaderboard/test_submission_rules.py"),
     # test_sdf.py's 2 mm sphere fixture costs 3 s per mutant; these two kill as many.
-    # _kernels.py is not listed: all its functions are @njit, and mutmut 3 does not mutate
-    # decorated functions (tests/geometry/test_kernel_values.py pins them by hand).
     "contactbench/geometry/sdf.py": ("tests/geometry/test_sdf_crop.py",
                                      "tests/geometry/test_sdf_values.py"),
+    "contactbench/geometry/_kernels.py": ("tests/geometry/test_kernel_values.py",
+                                          "tests/geometry/test_kernel_rules.py"),
+    "contactbench/geometry/_pose_kernels.py": ("tests/geometry/test_transforms.py",
+                                               "tests/geometry/test_pose_kernel_rules.py"),
     "contactbench/datasets/verify.py": ("tests/datasets/test_verify_rules.py",),
     "contactbench/envs/tasks/insert/env.py": ("tests/envs/test_insert_rules.py",),
     "contactbench/envs/tasks/pivot/env.py": ("tests/envs/test_pivot_rules.py",),
     "contactbench/envs/base.py": ("tests/envs/test_base_rules.py",),
     "contactbench/policies/runner.py": ("tests/policies/test_runner_rules.py",
                                         "tests/policies/test_drop_mask.py"),
+    "contactbench/planners/sip.py": ("tests/planners/test_sip.py",
+                                     "tests/planners/test_sip_rules.py"),
 }
+
+#: Modules of numba kernels. mutmut 3 does not mutate decorated functions, so in their
+#: snapshot copy the numba decorators (``@njit(...)``, ``@numba.njit(...)``, ``@jit(...)``)
+#: are removed and their mutmut run sets NUMBA_DISABLE_JIT=1: the kernels' own source is
+#: mutated and tested as plain Python (numba-only behaviour, e.g. fastmath reassociation, is
+#: not what is tested; CI runs the same tests jitted).
+NUMBA_MODULES = frozenset({"contactbench/geometry/_kernels.py",
+                           "contactbench/geometry/_pose_kernels.py"})
+_NUMBA_DECORATORS = {"njit", "jit"}
 
 #: mutmut's verdicts, in table order.
 STATUSES = ("killed", "timeout", "survived", "no tests", "suspicious", "segfault", "skipped",
@@ -84,6 +105,40 @@ def snapshot(workdir: Path) -> None:
             shutil.copy2(src, workdir / name)
 
 
+def strip_numba(path: Path) -> int:
+    """Remove the numba decorators of ``path`` in place (see NUMBA_MODULES); how many.
+
+    Only decorators ``@njit``, ``@jit``, ``@numba.njit`` or ``@numba.jit``, called or not,
+    each on lines of its own (a multi-line argument list included); anything else stays.
+    """
+    text = path.read_text()
+    lines = text.splitlines(keepends=True)
+    drop: set[int] = set()
+    count = 0
+    for node in ast.walk(ast.parse(text)):
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        for dec in node.decorator_list:
+            f = dec.func if isinstance(dec, ast.Call) else dec
+            if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) \
+                    and f.value.id == "numba":
+                name = f.attr
+            else:
+                name = f.id if isinstance(f, ast.Name) else None
+            if name not in _NUMBA_DECORATORS:
+                continue
+            head = lines[dec.lineno - 1][:dec.col_offset]
+            tail = lines[dec.end_lineno - 1][dec.end_col_offset:].strip()
+            if head.strip() != "@" or (tail and not tail.startswith("#")):
+                raise SystemExit(f"{path}:{dec.lineno}: a numba decorator shares its line")
+            drop.update(range(dec.lineno - 1, dec.end_lineno))
+            count += 1
+    if not count:
+        raise SystemExit(f"{path} is in NUMBA_MODULES but has no numba decorator")
+    path.write_text("".join(line for i, line in enumerate(lines) if i not in drop))
+    return count
+
+
 def write_config(workdir: Path, module: str, tests: tuple[str, ...]) -> None:
     """mutmut 3's ``[mutmut]`` section (setup.cfg: one list item per line)."""
     def lines(items) -> str:
@@ -98,8 +153,10 @@ def write_config(workdir: Path, module: str, tests: tuple[str, ...]) -> None:
 
 
 def mutmut(workdir: Path, *args: str, timeout: float | None = None,
-           log: Path | None = None) -> subprocess.CompletedProcess:
+           log: Path | None = None, jit: bool = True) -> subprocess.CompletedProcess:
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", PYTHONHASHSEED="0")
+    if not jit:  # a NUMBA_MODULES run: every @njit in the package runs as Python
+        env["NUMBA_DISABLE_JIT"] = "1"
     cmd = [sys.executable, "-m", "mutmut", *args]
     if log is None:
         return subprocess.run(cmd, cwd=workdir, env=env, capture_output=True, text=True,
@@ -128,11 +185,12 @@ def run_module(module: str, tests: tuple[str, ...], workdir_root: Path, max_chil
             raise SystemExit(f"{path} does not exist (run from the repo root)")
     workdir = workdir_root / slug(module)
     snapshot(workdir)
+    stripped = strip_numba(workdir / module) if module in NUMBA_MODULES else 0
     write_config(workdir, module, tests)
     t0 = time.perf_counter()
     log = workdir / "mutmut-run.log"
     proc = mutmut(workdir, "run", "--max-children", str(max_children), timeout=timeout,
-                  log=log)
+                  log=log, jit=not stripped)
     wall = time.perf_counter() - t0
     res = mutmut(workdir, "results", "--all", "true")
     verdicts = {}
@@ -158,6 +216,8 @@ def run_module(module: str, tests: tuple[str, ...], workdir_root: Path, max_chil
               "wall_s": round(wall, 1), "mutmut_exit": proc.returncode,
               "commit": git_commit(), "date": dt.date.today().isoformat(),
               "command": f"python benchmarks/mutation_report.py {module}"}
+    if stripped:
+        result["numba_decorators_removed"] = stripped
     (workdir / "result.json").write_text(json.dumps(result, indent=2))
     return result
 
@@ -197,6 +257,9 @@ def report(results: list[dict], command: str) -> str:
                    f"| {r['wall_s']:.0f} s | {r['commit']}, {r['date']} |")
     for r in results:
         out += ["", f"## `{r['module']}`: {len(r['survivors'])} survivors", ""]
+        if r.get("numba_decorators_removed"):
+            out += [f"Run as plain Python: its {r['numba_decorators_removed']} numba decorators "
+                    "removed in the snapshot, NUMBA_DISABLE_JIT=1 (see NUMBA_MODULES).", ""]
         if not r["survivors"]:
             out.append("Every mutant was killed.")
             continue

@@ -107,15 +107,21 @@ def _rotvec_kernel(m):
         elif c > 0:
             out[i, 0], out[i, 1], out[i, 2] = 0.5 * wx, 0.5 * wy, 0.5 * wz
         else:
-            # Near pi the skew part vanishes: take the axis from the symmetric part.
+            # Near pi the skew part vanishes: the axis n is a column of the symmetric
+            # part minus c I, which is (1 - c) n n^T; the skew part, 2 sin(angle) n,
+            # still gives its sign.
             k = 0
             if m[i, 1, 1] > m[i, k, k]:
                 k = 1
             if m[i, 2, 2] > m[i, k, k]:
                 k = 2
-            norm = np.sqrt(2.0 * (1.0 + m[i, k, k]))
-            for a in range(3):
-                out[i, a] = angle * (m[i, a, k] + (1.0 if a == k else 0.0)) / norm
+            v0 = 0.5 * (m[i, 0, k] + m[i, k, 0]) - (c if k == 0 else 0.0)
+            v1 = 0.5 * (m[i, 1, k] + m[i, k, 1]) - (c if k == 1 else 0.0)
+            v2 = 0.5 * (m[i, 2, k] + m[i, k, 2]) - (c if k == 2 else 0.0)
+            f = angle / np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            if v0 * wx + v1 * wy + v2 * wz < 0.0:
+                f = -f
+            out[i, 0], out[i, 1], out[i, 2] = v0 * f, v1 * f, v2 * f
     return out
 
 

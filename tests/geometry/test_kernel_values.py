@@ -1,7 +1,8 @@
 """The numba kernels of contactbench.geometry._kernels against values worked out by hand.
 
-mutmut 3 does not mutate decorated functions, so every @njit kernel is outside its
-reach; these tests pin the kernels directly (packed grids of known fields).
+Packed grids of known fields. mutmut 3 does not mutate decorated functions, so the mutation
+run (benchmarks/mutation_report.py, NUMBA_MODULES) strips the kernels' @njit in its snapshot
+and runs these with NUMBA_DISABLE_JIT=1: keep them fast as plain Python.
 """
 
 from __future__ import annotations
