@@ -29,11 +29,12 @@ from contactbench.reproduce.stocs.rest import rest_residual
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", required=True)
+    ap.add_argument("--tasks-file", type=Path, help="Tasks YAML (default: the shipped one).")
     ap.add_argument("--assets-dir", type=Path)
     ap.add_argument("--ground", default="1,5,20", help="Comma-separated ground-point counts.")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
-    (task,) = select_tasks(load_tasks(), args.task)
+    (task,) = select_tasks(load_tasks(args.tasks_file), args.task)
     problem, _ = task.build(args.assets_dir)
     rows = []
     for which, pose in (("start", problem.se3(problem.start)),
@@ -45,9 +46,12 @@ def main() -> None:
             print(f"{which:5s} ground points {g:3d} (gap <= {gap * 1e3:.2f} mm): "
                   f"least L1 wrench residual {resid:.2e}")
     if args.json:
-        args.json.write_text(json.dumps({"task": task.name, "rows": rows,
-                                         "command": "python benchmarks/stocs_rest_lp.py "
-                                         f"--task {task.name}"}, indent=1))
+        # The tasks file by its name only: results carry no machine paths.
+        cmd = f"python benchmarks/stocs_rest_lp.py --task {task.name} --ground {args.ground}"
+        if args.tasks_file is not None:
+            cmd += f" --tasks-file {args.tasks_file.name}"
+        args.json.write_text(json.dumps({"task": task.name, "rows": rows, "command": cmd},
+                                        indent=1))
 
 
 if __name__ == "__main__":

@@ -95,6 +95,11 @@ tasks:
     dt: 0.1
     dynamics: quasi_dynamic
     oracle: {d_min: 0.001, d_max: 0.01}
+    # The peg's side slides over the lip's edge, where the SDF normal turns within a
+    # millimetre: without a proximal term the steps do not shrink enough for the NLP's
+    # linearised normals to match the checker's (3 of 11 copies solved; 0.5, 1, 2: 10, 10,
+    # 9 of 11; the smallest weight of that plateau, BENCHMARKS.md).
+    proximal_weight: 0.5
     thesis: {points: 214, outer_iters: 4, index_points: 12.93, time_s: 40.11}
     source: "[thesis] Table 4.1 row 2, Fig. 4.3(b); shapes, poses and contact are ours"
     stand_in: >-
