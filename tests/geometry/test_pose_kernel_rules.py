@@ -78,7 +78,9 @@ def test_rotvec_kernel_just_below_pi_points_along_the_axis(axis):
                                atol=1e-6)
 
 
-@pytest.mark.parametrize("axis", [[0, -1, 0], [1, -1, 0.5]])
+# Dominant axis y, x or y (a tie), z; the last two need the sign flipped, and the last has
+# no y component (so its skew part's y is exactly 0).
+@pytest.mark.parametrize("axis", [[0, -1, 0], [1, -1, 0.5], [0.3, 0.2, -1], [-1, 0, -0.5]])
 def test_rotvec_kernel_just_below_pi_is_the_input_rotation(axis):
     # Taking the axis from the non-symmetric column was 2e-7 and 1.1e-7 rad off here.
     r = (np.pi - 1e-7) * _unit(axis)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from contactbench.geometry import surface_points
+from contactbench.geometry import SDFGrid, surface_points
 from contactbench.planners.stocs import CheckTolerances, ManipulatorContact, StocsProblem
 from contactbench.planners.stocs.check import _pose_excess, check_trajectory
 from contactbench.planners.stocs.problem import GRAVITY, StocsTrajectory
@@ -245,3 +245,20 @@ def test_a_spin_up_by_floor_friction_balances_the_quasi_dynamic_torque(floor_sdf
     assert tau == pytest.approx(4.1667e-4, rel=1e-4)
     assert rep.balance_residual == pytest.approx(0.0, abs=1e-12)
     assert rep.friction_power == pytest.approx(tau * w_z / 4, rel=1e-9)
+
+
+@pytest.mark.parametrize("scale", [0.5, 2.0])
+@pytest.mark.parametrize(("ratio", "fails"), [(0.6, True), (0.45, False)])
+def test_the_cone_uses_unit_normals_whatever_the_gradient_length(floor_sdf, scale, ratio, fails):
+    # A field that is not a unit-gradient distance (a scaled grid, as interpolation gives
+    # near edges): the normal is the gradient made unit, so the cone test is the same as
+    # on the true floor. Using the raw gradient, or not dividing by a norm below 1, is not.
+    field = SDFGrid(values=floor_sdf.values * scale, gradients=floor_sdf.gradients * scale,
+                    origin=floor_sdf.origin, resolution=floor_sdf.resolution)
+    prob = _problem(field)
+    w = prob.mass * GRAVITY / 4
+    traj = _traj(prob, [0, 0, 0], [[np.sign(c[0]) * ratio * w, 0, w] for c in CORNERS])
+    rep = check_trajectory(prob, traj)
+    assert rep.cone_violation == pytest.approx(max(ratio - 0.5, 0) * w, abs=1e-9)
+    assert rep.complementarity_gap == pytest.approx(0.0, abs=1e-12)
+    assert rep.failures == (["friction cone 0.0245 N exceeds 0.001"] if fails else [])
