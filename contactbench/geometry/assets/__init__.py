@@ -50,7 +50,7 @@ Modules
 
 from __future__ import annotations
 
-from contactbench.geometry.assets import fixtures, household, industreal, shapes, stocs
+from contactbench.geometry.assets import fixtures, grasp, household, industreal, shapes, stocs
 from contactbench.geometry.assets._build import FACET_TOLERANCE_M
 from contactbench.geometry.assets._registry import (
     ASSETS,
@@ -100,7 +100,7 @@ from contactbench.geometry.assets.stocs import (
 
 # One fixed order, so iterating ASSETS does not depend on import order.
 ASSETS.update({s.name: s for s in (*industreal.SPECS, *shapes.SPECS, *household.SPECS,
-                                   *fixtures.SPECS, *stocs.SPECS)})
+                                   *fixtures.SPECS, *stocs.SPECS, *grasp.SPECS)})
 
 __all__ = [
     "ASSETS",
