@@ -91,15 +91,21 @@ class DeletionRule:
     """Alg. 3.1 line 6: keep index point y^i only if z^i >= z_min and g(x_k, y^i) <= g_max.
 
     z^i is the point's normal force and g its signed distance at the current
-    iterate x_k. Defaults delete nothing.
+    iterate x_k. Defaults delete nothing. ``keep_if="either"`` is the rule of
+    the thesis' text instead (ch. 3: delete the points that are farther than
+    g_max *and* carry less than z_min), which keeps a near point whose force
+    is still zero.
     """
 
     z_min: float = 0.0
     g_max: float = float("inf")
+    keep_if: str = "both"
 
     def __post_init__(self) -> None:
         if not (self.z_min >= 0 and self.g_max > 0):
             raise ValueError(f"need z_min >= 0 and g_max > 0; got {self.z_min}, {self.g_max}")
+        if self.keep_if not in ("both", "either"):
+            raise ValueError(f"keep_if must be 'both' or 'either'; got {self.keep_if!r}")
 
     def masks(self, forces: Sequence[np.ndarray], distances: Sequence[np.ndarray],
               ) -> list[np.ndarray]:
@@ -113,6 +119,9 @@ class DeletionRule:
         if len(forces) != len(distances):
             raise ValueError(f"forces and distances need one array per step; got "
                              f"{len(forces)} and {len(distances)}")
+        if self.keep_if == "either":
+            return [(np.asarray(f) >= self.z_min) | (np.asarray(g) <= self.g_max)
+                    for f, g in zip(forces, distances, strict=True)]
         return [(np.asarray(f) >= self.z_min) & (np.asarray(g) <= self.g_max)
                 for f, g in zip(forces, distances, strict=True)]
 

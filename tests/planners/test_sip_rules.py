@@ -853,3 +853,19 @@ def test_accept_is_not_asked_while_other_conditions_fail(clock):
                        sip.ExchangeConfig(max_outer=1), accept=accept)
     assert calls == []
     assert out.history[0].failures == [STEP1, "balance 1 > 0.0002"]
+
+
+def test_deletion_keep_if_either_drops_only_points_far_and_idle():
+    # (force, distance) against z_min 0.01 N and g_max 1 cm: only far-and-idle goes.
+    rule = sip.DeletionRule(z_min=0.01, g_max=1e-2, keep_if="either")
+    forces = [np.array([0.0, 0.0, 0.011, 0.011])]
+    dists = [np.array([0.009, 0.011, 0.011, 0.009])]
+    assert rule.masks(forces, dists)[0].tolist() == [True, False, True, True]
+    both = sip.DeletionRule(z_min=0.01, g_max=1e-2)
+    assert both.masks(forces, dists)[0].tolist() == [False, False, False, True]
+
+
+def test_deletion_keep_if_must_be_named():
+    with pytest.raises(ValueError) as e:
+        sip.DeletionRule(keep_if="any")
+    assert _message(e) == "keep_if must be 'both' or 'either'; got 'any'"

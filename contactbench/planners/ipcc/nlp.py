@@ -1,0 +1,323 @@
+"""The inner problem Q_k of IPCC (eq. 3.3): built once per slot count, solved by IPOPT.
+
+Variables: the robot configuration q and, per index-point slot, the normal
+force f_n and the d friction-edge forces of eq. 3.3's pyramid. Per used slot:
+
+- g(q, y) ~ g_0 + dg/dq (q - q_k) >= g_min (eq. 3.3b), with
+  dg/dq = -n^T J(q_k): the link-fixed point at y moves by J dq, and the
+  distance of y to the link changes by minus its normal component;
+- g f_n <= tau_k (eq. 3.3c relaxed; on the normal force only, ch. 3: f_n = 0
+  makes the whole force zero through the pyramid);
+- mu f_n - sum_j f_j >= 0 (eq. 3.3e, the pyramid of edges t_j);
+- the object's balance (eq. 3.3f): sum_i f_i + m g = 0 and
+  sum_i (y_i - com) x f_i = 0, with f_i = f_n n_i + sum_j f_j t_ij.
+
+q_k, the index points' g_0, dg/dq, normals, tangents and lever arms are
+CasADi parameters, so the NLP and its derivatives are derived once per slot
+count (the lesson of the STOCS work: deriving them was half its time) and
+reused across outer iterations; unused slots have zero forces and
+unbounded rows.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from contactbench.planners import sip
+from contactbench.planners.ipcc.problem import IpccConfig, IpccProblem
+from contactbench.planners.stocs.structure import slot_bucket
+
+
+def tangents(normals: np.ndarray, d: int) -> np.ndarray:
+    """(M, d, 3) unit edge directions of each normal's friction pyramid.
+
+    Parameters
+    ----------
+    normals : (M, 3) unit
+    d : number of edges
+    """
+    n = np.asarray(normals, dtype=np.float64)
+    a = np.eye(3)[np.argmin(np.abs(n), axis=1)]
+    t1 = np.cross(n, a)
+    t1 /= np.maximum(np.linalg.norm(t1, axis=1, keepdims=True), 1e-12)
+    t2 = np.cross(n, t1)
+    ang = 2 * np.pi * np.arange(d) / d
+    return np.cos(ang)[None, :, None] * t1[:, None] + np.sin(ang)[None, :, None] * t2[:, None]
+
+
+class IpccStructure:
+    """Q(Y) with ``slots`` index-point slots, derived once (module docstring)."""
+
+    def __init__(self, problem: IpccProblem, cfg: IpccConfig, slots: int) -> None:
+        p, n, d = problem, problem.robot.dof, problem.friction_edges
+        self.slots, self.n, self.d = slots, n, d
+        self.per_slot = 1 + n + 3 + 3 * d + 3
+        self.size = n + slots * (1 + d)
+        w = ca.SX.sym("w", self.size)
+        par = ca.SX.sym("p", n + slots * self.per_slot)
+        q, q0 = w[:n], par[:n]
+        g, lo_used, hi_used, slot_of, comp_rows = [], [], [], [], []
+        force, torque = ca.SX(ca.DM(p.gravity_force)), ca.SX.zeros(3)
+        rows = 0
+
+        def add(expr, lo, hi, s):
+            nonlocal rows
+            g.append(expr)
+            k = expr.numel()
+            lo_used.append(np.full(k, lo))
+            hi_used.append(np.full(k, hi))
+            slot_of.append(np.full(k, s))
+            rows += k
+            return rows - k
+
+        for s in range(slots):
+            o = n + s * self.per_slot
+            g0, grad = par[o], par[o + 1:o + 1 + n]
+            nrm = par[o + 1 + n:o + 4 + n]
+            tj = ca.reshape(par[o + 4 + n:o + 4 + n + 3 * d], 3, d)
+            r = par[o + 4 + n + 3 * d:o + 7 + n + 3 * d]
+            fz = w[n + s * (1 + d):n + (s + 1) * (1 + d)]
+            fn, fe = fz[0], fz[1:]
+            gap = g0 + ca.dot(grad, q - q0)
+            add(gap, cfg.g_min, np.inf, s)
+            comp_rows.append(add(gap * fn, -np.inf, np.nan, s))  # NaN: tau_k, set per Q_k
+            add(p.mu * fn - ca.sum1(fe), 0.0, np.inf, s)
+            f = fn * nrm + tj @ fe
+            force += f
+            torque += ca.cross(r, f)
+        bal = add(ca.vertcat(force, torque), 0.0, 0.0, -1)
+        gv = ca.vertcat(*g)
+        obj = (cfg.force_weight * ca.sumsqr(w[n:])
+               + cfg.config_weight * ca.sumsqr(q - ca.DM(p.q_init)))
+        self.lbg_used, self.ubg_used = np.concatenate(lo_used), np.concatenate(hi_used)
+        self.g_slot = np.concatenate(slot_of).astype(np.int64)
+        self.comp_rows = np.asarray(comp_rows, dtype=np.int64)
+        self.balance_rows = np.arange(bal, bal + 6)
+        self.f = ca.Function("f", [w, par], [obj])
+        self.g = ca.Function("g", [w, par], [gv])
+        self.oracle = ca.Function("ipcc_nlp", [w, par], [obj, gv], ["x", "p"], ["f", "g"])
+        t0 = time.perf_counter()
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", gv.numel())
+        hess = ca.triu(ca.hessian(lam_f * obj + ca.dot(lam_g, gv), w)[0])
+        self.derived = {
+            "grad_f": ca.Function("grad_f", [w, par], [obj, ca.gradient(obj, w)],
+                                  ["x", "p"], ["f", "grad_f_x"]),
+            "jac_g": ca.Function("jac_g", [w, par], [gv, ca.jacobian(gv, w)],
+                                 ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("hess_lag", [w, par, lam_f, lam_g], [hess],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        }
+        self.derive_s = time.perf_counter() - t0
+
+    def solver(self, options: dict) -> ca.Function:
+        return ca.nlpsol("ipcc", "ipopt", self.oracle, {**options, **self.derived})
+
+
+class IpccNLP:
+    """The exchange problem of IPCC (a :class:`~contactbench.planners.sip.ExchangeProblem`)."""
+
+    n_steps = 1
+
+    def __init__(self, problem: IpccProblem, cfg: IpccConfig) -> None:
+        self.p, self.cfg = problem, cfg
+        self.n, self.d = problem.robot.dof, problem.friction_edges
+        self._structures: dict[int, IpccStructure] = {}
+        self._built: dict | None = None
+        # Link boxes (link frame) to find the cloud points that can touch the robot.
+        self._boxes = {i: link.mesh.bounds for i, link in enumerate(problem.robot.links)
+                       if link.mesh is not None}
+
+    # -- geometry -------------------------------------------------------------------
+    def near_robot(self, q: np.ndarray, margin: float) -> np.ndarray:
+        """Indices of cloud points within ``margin`` of some link's box at q."""
+        tf = self.p.robot.link_transforms(q)
+        pts = self.p.points
+        keep = np.zeros(len(pts), dtype=bool)
+        for i, (lo, hi) in self._boxes.items():
+            local = (pts - tf[i, :3, 3]) @ tf[i, :3, :3]
+            keep |= np.all((local >= lo - margin) & (local <= hi + margin), axis=1)
+        return np.flatnonzero(keep)
+
+    def distances(self, q: np.ndarray, points: np.ndarray):
+        return self.p.link_sdfs.distance(q, points)
+
+    def cloud_penetration(self, q: np.ndarray) -> np.ndarray:
+        """Penetration depths (>= 0) of the cloud points that can touch the robot at q."""
+        idx = self.near_robot(q, 1e-3)
+        if not len(idx):
+            return np.zeros(0)
+        return np.maximum(-self.distances(q, self.p.points[idx]).distance, 0.0)
+
+    # -- ExchangeProblem -------------------------------------------------------------
+    def initial_guess(self) -> np.ndarray:
+        return self.p.q_init.copy()
+
+    def poses(self, x: np.ndarray) -> np.ndarray:
+        return np.asarray(x[: self.n], dtype=np.float64)[None]
+
+    def zero_forces(self, index: sip.IndexSet) -> list[np.ndarray]:
+        return [np.zeros((m, 1 + self.d)) for m in index.counts()]
+
+    def structure(self, needed: int) -> IpccStructure:
+        slots = slot_bucket(needed)
+        if slots not in self._structures:
+            self._structures[slots] = IpccStructure(self.p, self.cfg, slots)
+        return self._structures[slots]
+
+    @property
+    def structures_built(self) -> list[int]:
+        return sorted(self._structures)
+
+    def linearise(self, q: np.ndarray, points: np.ndarray) -> dict[str, np.ndarray]:
+        """g_0, dg/dq, normals, pyramid edges, lever arms and links of ``points`` at q."""
+        rd = self.distances(q, points)
+        tf = self.p.robot.link_transforms(q)[rd.link]
+        local = np.einsum("mji,mj->mi", tf[:, :3, :3], points - tf[:, :3, 3])
+        _, jac = self.p.robot.point_jacobian(q, rd.link, local)
+        return {"g0": rd.distance, "grad": -np.einsum("mi,mij->mj", rd.normal, jac),
+                "normal": rd.normal, "edges": tangents(rd.normal, self.d),
+                "lever": points - self.p.com, "link": rd.link}
+
+    def build(self, index: sip.IndexSet, k: int, x: np.ndarray) -> None:
+        m = int(index.counts()[0])
+        st = self.structure(max(m, 1))
+        n_built = len(self._structures)
+        pts = index.points[0]
+        par = np.zeros((st.slots, st.per_slot))
+        par[:, 0] = 1.0  # padded slots: far away, no normal
+        lin = self.linearise(x[: self.n], pts) if m else None
+        if m:
+            par[:m, 0] = lin["g0"]
+            par[:m, 1:1 + self.n] = lin["grad"]
+            par[:m, 1 + self.n:4 + self.n] = lin["normal"]
+            par[:m, 4 + self.n:4 + self.n + 3 * self.d] = np.transpose(
+                lin["edges"], (0, 2, 1)).reshape(m, -1)
+            par[:m, 4 + self.n + 3 * self.d:] = lin["lever"]
+        values = np.concatenate([x[: self.n], par.ravel()])
+        tau = self.cfg.tau(k)
+        used = np.arange(st.slots) < m
+        in_use = np.where(st.g_slot >= 0, used[np.maximum(st.g_slot, 0)], True)
+        lbg = np.where(in_use, st.lbg_used, -np.inf)
+        ubg = np.where(in_use, np.nan_to_num(st.ubg_used, nan=tau), np.inf)
+        lbx = np.full(st.size, 0.0)
+        ubx = np.zeros(st.size)
+        q_k, r = x[: self.n], self.cfg.trust_region
+        lbx[: self.n] = np.maximum(self.p.robot.q_lower, q_k - r)
+        ubx[: self.n] = np.minimum(self.p.robot.q_upper, q_k + r)
+        blk = np.zeros((st.slots, 1 + self.d))
+        blk[:m] = self.cfg.force_max
+        ubx[self.n:] = blk.ravel()
+        self._built = dict(structure=st, params=values, lbg=lbg, ubg=ubg, lbx=lbx, ubx=ubx,
+                           tau=tau, index=index.copy(), lin=lin, m=m,
+                           derive_s=st.derive_s if len(self._structures) > n_built else 0.0,
+                           comp_used=in_use[st.comp_rows])
+
+    def pack(self, x: np.ndarray, z: list[np.ndarray]) -> np.ndarray:
+        st = self._built["structure"]
+        w = np.zeros(st.size)
+        w[: self.n] = x[: self.n]
+        w[self.n: self.n + z[0].size] = z[0].ravel()
+        return w
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        m = self._built["m"]
+        return w[: self.n].copy(), [w[self.n:].reshape(-1, 1 + self.d)[:m].copy()]
+
+    def solve(self, w0: np.ndarray, max_iter: int, time_left: float) -> sip.InnerSolution:
+        b = self._built
+        t0 = time.perf_counter()
+        solver = b["structure"].solver({
+            "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": int(max_iter),
+            "ipopt.max_cpu_time": max(float(time_left), 1.0), "ipopt.tol": self.cfg.ipopt_tol,
+            "ipopt.sb": "yes"})
+        derive_s = b["derive_s"] + time.perf_counter() - t0
+        w0c = np.clip(w0, b["lbx"], b["ubx"])
+        try:
+            out = solver(x0=w0c, p=b["params"], lbx=b["lbx"], ubx=b["ubx"], lbg=b["lbg"],
+                         ubg=b["ubg"])
+        except RuntimeError as exc:  # IPOPT evaluation errors come back as exceptions
+            return sip.InnerSolution(w0, False, False, 0, f"solver error: {exc}", derive_s)
+        st = solver.stats()
+        status = st.get("return_status", "")
+        return sip.InnerSolution(
+            w=np.asarray(out["x"]).ravel(), success=bool(st.get("success", False)),
+            infeasible=status == "Infeasible_Problem_Detected",
+            iterations=int(st.get("iter_count", 0)), message=status, derive_s=derive_s)
+
+    def interpolate(self, w0: np.ndarray, w1: np.ndarray, alpha: float) -> np.ndarray:
+        w = (1 - alpha) * w0 + alpha * w1
+        self._last_w = w  # the exchange's iterate: the oracle's residual s_0 is taken there
+        return w
+
+    def residual_wrench(self) -> np.ndarray:
+        """(6,) s_0: the object's net force and torque about its COM at the last iterate.
+
+        Gravity alone before the first solve (no forces yet).
+        """
+        s0 = np.r_[self.p.gravity_force, np.zeros(3)]
+        w = getattr(self, "_last_w", None)
+        if w is None or self._built is None or not self._built["m"]:
+            return s0
+        f = self.world_forces(w)
+        r = self._built["index"].points[0] - self.p.com
+        return s0 + np.r_[f.sum(axis=0), np.cross(r, f).sum(axis=0)]
+
+    def objective(self, w: np.ndarray) -> float:
+        return float(self._built["structure"].f(w, self._built["params"]))
+
+    def _g(self, w: np.ndarray) -> np.ndarray:
+        return np.asarray(self._built["structure"].g(w, self._built["params"])).ravel()
+
+    def violation(self, w: np.ndarray) -> np.ndarray:
+        """|v| of eq. 3.5: Q_k's rows and bounds, plus the true max violation g*_k (ch. 3)."""
+        b = self._built
+        g = self._g(w)
+        v_g = np.maximum(b["lbg"] - g, 0) + np.maximum(g - b["ubg"], 0)
+        v_x = np.maximum(b["lbx"] - w, 0) + np.maximum(w - b["ubx"], 0)
+        pen = self.cloud_penetration(w[: self.n])
+        worst = max(float(pen.max(initial=0.0)) + self.cfg.g_min, 0.0)
+        return np.concatenate([v_g, v_x, [worst]])
+
+    def world_forces(self, w: np.ndarray) -> np.ndarray:
+        """(M, 3) forces on the object at the index points, in the frames Q_k was built in."""
+        b = self._built
+        if not b["m"]:
+            return np.zeros((0, 3))
+        z = w[self.n:].reshape(-1, 1 + self.d)[: b["m"]]
+        lin = b["lin"]
+        return z[:, :1] * lin["normal"] + np.einsum("mj,mjk->mk", z[:, 1:], lin["edges"])
+
+    def step_norm(self, w0: np.ndarray, w1: np.ndarray) -> float:
+        """||[dq, df]|| on the physical forces (edge splits are not unique)."""
+        df = self.world_forces(w1) - self.world_forces(w0)
+        return float(np.sqrt(np.sum((w1[: self.n] - w0[: self.n]) ** 2) + np.sum(df * df)))
+
+    def index_activity(self, x: np.ndarray, z: list[np.ndarray], index: sip.IndexSet,
+                       ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        pts = index.points[0]
+        dist = self.distances(x[: self.n], pts).distance if len(pts) else np.zeros(0)
+        return [z[0][:, 0].copy()], [dist]
+
+    def convergence(self, w: np.ndarray, step_norm: float) -> sip.ConvergenceTerms:
+        b = self._built
+        g = self._g(w)
+        pen = self.cloud_penetration(w[: self.n])
+        fn = w[self.n:].reshape(-1, 1 + self.d)[: b["m"], 0]
+        true_g = (self.distances(w[: self.n], b["index"].points[0]).distance
+                  if b["m"] else np.zeros(0))
+        gap = float(np.sum(np.maximum(fn, 0) * np.maximum(true_g, 0)))
+        # The thesis' gap (Alg. 3.1 l. 33) is summed over the index points: one pair.
+        return sip.ConvergenceTerms(
+            step_norm=step_norm, n_xz=len(w), comp_gap=gap, n_cc=1,
+            balance=float(np.abs(g[b["structure"].balance_rows]).sum()), n_steps=1,
+            penetration=float(pen.sum()), relaxation=b["tau"],
+            relaxation_final=self.cfg.tau_min, comp_max=0.0)
+
+    def forces_of(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(points, world forces, links) of the index points at w."""
+        b = self._built
+        links = b["lin"]["link"] if b["m"] else np.zeros(0, dtype=np.int64)
+        return b["index"].points[0].copy(), self.world_forces(w), np.asarray(links)

@@ -1,0 +1,67 @@
+"""IPCC's oracles (thesis ch. 3, "Custom oracle"): MVO, LSO and GSO.
+
+- MVO: for each link, the object point closest to it (the deepest one when
+  it penetrates), argmin_y g(x, y).
+- LSO: for each link, the best-scoring point among the ``lso_points``
+  cloud points nearest its MVO point (the thesis' neighbourhood B_r(y_M*)
+  with r chosen to hold 2,000 points).
+- GSO: the best-scoring point of the whole cloud, per link.
+
+The score of a point y is w1 * (-s_0 . s_z(y, 1)) + w2 * exp(-g(x, y) / g_scale):
+s_0 is the object's wrench residual at the current forces, s_z(y, 1) the
+wrench of a unit push along the robot's normal at y, so the first term
+rewards points whose push reduces the residual and the second points close
+to the robot. The thesis writes exp(-g); ``g_scale`` (1 cm) gives the
+distance its units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from contactbench.planners import sip
+from contactbench.planners.ipcc.problem import IpccConfig, IpccProblem
+
+
+class IpccOracle:
+    """Adds points to the index set at a configuration (one per link of the robot)."""
+
+    def __init__(self, problem: IpccProblem, cfg: IpccConfig) -> None:
+        self.p, self.cfg = problem, cfg
+        self._tree = cKDTree(problem.points) if cfg.oracle == "lso" else None
+        self._links = [i for i, link in enumerate(problem.robot.links) if link.mesh is not None]
+
+    def score(self, q: np.ndarray, ids: np.ndarray, s0: np.ndarray,
+              link_of: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(scores, nearest links) of cloud points ``ids`` at q (module docstring)."""
+        pts = self.p.points[ids]
+        rd = self.p.link_sdfs.distance(q, pts)
+        n, r = rd.normal, pts - self.p.com
+        wrench = np.concatenate([n, np.cross(r, n)], axis=1)
+        w1, w2 = self.cfg.score_weights
+        s = w1 * -(wrench @ s0) + w2 * np.exp(-rd.distance / self.cfg.g_scale)
+        if link_of is not None:  # a point counts for the link it was drawn for only
+            s = np.where(rd.link == link_of, s, -np.inf)
+        return s, rd.link
+
+    def __call__(self, q: np.ndarray, index: sip.IndexSet, s0: np.ndarray) -> sip.IndexSet:
+        """``index`` with one point per meshed link added (``s0``: the wrench residual)."""
+        out = index.copy()
+        dists = self.p.link_sdfs.link_distances(q, self.p.points)  # (L, N)
+        grid_links = list(self.p.link_sdfs.links)
+        for row, link in enumerate(grid_links):
+            y_m = int(np.argmin(dists[row]))
+            if self.cfg.oracle == "mvo":
+                pick = y_m
+            else:
+                if self.cfg.oracle == "lso":
+                    k = min(self.cfg.lso_points, len(self.p.points))
+                    _, ids = self._tree.query(self.p.points[y_m], k=k)
+                    ids = np.atleast_1d(ids)
+                else:
+                    ids = np.arange(len(self.p.points))
+                s, _ = self.score(q, ids, s0, link_of=link)
+                pick = int(ids[int(np.argmax(s))]) if np.isfinite(s).any() else y_m
+            out.add(0, self.p.points[pick], pick, self.cfg.d_min)
+        return out

@@ -1,0 +1,203 @@
+"""IPCC (planners/ipcc): the checker on hand-built grasps, the linearisation, the structure.
+
+The grasp is the Panda hand holding a 3 cm sphere between its fingers at the
+sphere's +-y poles, each finger pushing 1 N and lifting half the weight by
+friction; every figure the checker reports is worked out below.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import trimesh
+
+from contactbench.geometry import surface_points
+from contactbench.geometry.robots import LinkSDFs, panda_hand
+from contactbench.planners import sip
+from contactbench.planners.ipcc import (
+    GRAVITY,
+    IpccConfig,
+    IpccGrasp,
+    IpccNLP,
+    IpccOracle,
+    IpccProblem,
+    check_grasp,
+    plan,
+)
+
+R, MASS = 0.03, 0.1
+POLES = np.array([[0.0, -R, 0.0], [0.0, R, 0.0]])
+
+
+@pytest.fixture
+def hand():
+    tree = panda_hand()
+    return tree, LinkSDFs(tree, 2e-3)
+
+
+def _q(tree, finger):
+    """Hand upside down, its grasp target at the sphere's centre, both fingers at ``finger``."""
+    q = tree.neutral().copy()
+    q[3:6] = [np.pi, 0.0, 0.0]
+    q[:3] = -tree.link_transforms(q)[tree.link_index("panda_grasptarget"), :3, 3]
+    q[[tree.coordinate_index("panda_finger_joint1"),
+       tree.coordinate_index("panda_finger_joint2")]] = finger
+    return q
+
+
+def _touch(tree, sdfs):
+    """The finger travel at which both fingers touch the poles (distance is linear in it)."""
+    d = sdfs.distance(_q(tree, 0.035), POLES).distance
+    assert np.allclose(d, d[0])
+    return 0.035 - d[0]
+
+
+def _problem(tree, sdfs, q, **kw):
+    sphere = trimesh.creation.icosphere(3, R)
+    cloud = np.concatenate([surface_points(sphere, 4e-3, seed=0).points, POLES])
+    return IpccProblem(points=cloud, robot=tree, link_sdfs=sdfs, q_init=q, mass=MASS,
+                       com=np.zeros(3), mu=0.7, **kw)
+
+
+def _grasp(q, push=1.0, lift=0.5):
+    w = lift * MASS * GRAVITY
+    forces = np.array([[0.0, push, w], [0.0, -push, w]])
+    return IpccGrasp(q=q, points=POLES.copy(), forces=forces, links=np.array([1, 2]))
+
+
+def test_a_two_finger_hold_passes_with_its_figures(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 1e-4)  # 0.1 mm off each pole
+    rep = check_grasp(_problem(tree, sdfs, q), _grasp(q))
+    assert rep.failures == []
+    assert rep.penetration_sum_m == 0.0
+    assert rep.comp_gap == pytest.approx(2 * 1.0 * 1e-4, rel=0.02)  # two pairs, 1 N x 0.1 mm
+    assert rep.balance_residual == pytest.approx(0.0, abs=1e-12)
+    assert rep.n_contacts == 2
+
+
+@pytest.mark.parametrize(("gap_mm", "fails"), [(4.5, False), (5.5, True)])
+def test_force_at_a_distance_fails_complementarity_just_above_its_limit(hand, gap_mm, fails):
+    # 2 pairs x 1 N x gap: the 1e-2 N m limit is reached at a 5 mm gap.
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + gap_mm * 1e-3)
+    rep = check_grasp(_problem(tree, sdfs, q), _grasp(q))
+    assert rep.comp_gap == pytest.approx(2 * gap_mm * 1e-3, rel=0.02)
+    names = [f.split(" ")[0] for f in rep.failures]
+    assert names == (["complementarity"] if fails else [])
+
+
+def test_a_finger_through_the_object_fails_penetration(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) - 3e-3)  # each finger 3 mm into the sphere
+    rep = check_grasp(_problem(tree, sdfs, q), _grasp(q))
+    assert rep.max_penetration_m == pytest.approx(3e-3, abs=3e-4)
+    assert rep.failures and rep.failures[0].startswith("penetration")
+
+
+def test_a_grasp_that_drops_the_object_fails_balance(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 1e-4)
+    rep = check_grasp(_problem(tree, sdfs, q), _grasp(q, lift=0.4))
+    # Friction lifts 80% of the weight: 0.2 m g is left unbalanced.
+    assert rep.balance_residual == pytest.approx(0.2 * MASS * GRAVITY, rel=1e-9)
+    assert rep.failures == ["balance 0.196 N or N m exceeds 0.01"]
+
+
+@pytest.mark.parametrize(("push", "fails"), [(0.75, False), (0.65, True)])
+def test_friction_outside_the_cone_is_named(hand, push, fails):
+    # Each finger lifts 0.4905 N: inside mu = 0.7 from a push of 0.7007 N on.
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 1e-5)
+    rep = check_grasp(_problem(tree, sdfs, q), _grasp(q, push=push))
+    assert [f.split(" ")[0] for f in rep.failures] == (["friction"] if fails else [])
+
+
+def test_a_pulling_finger_is_outside_every_cone(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 1e-5)
+    g = _grasp(q)
+    pulled = dataclasses.replace(g, forces=g.forces * np.array([1.0, -1.0, 1.0]))
+    rep = check_grasp(_problem(tree, sdfs, q), pulled)
+    assert rep.cone_violation > 1.0
+    assert any(f.startswith("friction cone") for f in rep.failures)
+
+
+def test_joint_limits_are_checked(hand):
+    tree, sdfs = hand
+    q = _q(tree, 0.041)  # 1 mm past the finger's travel
+    rep = check_grasp(_problem(tree, sdfs, q), _grasp(q))
+    assert rep.joint_limit_excess == pytest.approx(1e-3)
+    assert any(f.startswith("joint limits") for f in rep.failures)
+
+
+def test_the_linearised_distance_matches_finite_differences(hand):
+    # dg/dq = -n^T J: checked against the distance of the SDFs themselves.
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 2e-3)
+    pb = _problem(tree, sdfs, q)
+    nlp = IpccNLP(pb, IpccConfig())
+    lin = nlp.linearise(q, POLES)
+    h = 1e-5
+    for j in range(tree.dof):
+        dq = np.zeros(tree.dof)
+        dq[j] = h
+        fd = (sdfs.distance(q + dq, POLES).distance
+              - sdfs.distance(q - dq, POLES).distance) / (2 * h)
+        np.testing.assert_allclose(lin["grad"][:, j], fd, atol=2e-2)
+    assert lin["link"].tolist() == [1, 2]
+
+
+def test_a_padded_structure_solves_the_same_inner_problem(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 2e-3)
+    pb = _problem(tree, sdfs, q)
+    index = sip.IndexSet(1)
+    for i, y in enumerate(POLES):
+        index.add(0, y, i, 1e-3)
+    out = []
+    for slots in (4, 8):
+        nlp = IpccNLP(pb, IpccConfig())
+        nlp._structures[slots] = nlp.structure(slots)  # build exactly this slot count
+        nlp.structure = lambda needed, s=slots, n=nlp: n._structures[s]
+        nlp.build(index, 0, q)
+        sol = nlp.solve(nlp.pack(q, nlp.zero_forces(index)), 200, 60.0)
+        assert sol.success, sol.message
+        out.append((sol.w[: tree.dof], nlp.world_forces(sol.w), nlp.objective(sol.w)))
+    np.testing.assert_allclose(out[0][0], out[1][0], atol=1e-7)
+    np.testing.assert_allclose(out[0][1], out[1][1], atol=1e-6)
+    assert out[0][2] == pytest.approx(out[1][2], rel=1e-6)
+
+
+def test_the_mvo_adds_the_closest_point_of_each_link(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 2e-3)
+    pb = _problem(tree, sdfs, q)
+    out = IpccOracle(pb, IpccConfig(oracle="mvo"))(q, sip.IndexSet(1), np.zeros(6))
+    d = sdfs.link_distances(q, pb.points)
+    assert sorted(out.ids[0].tolist()) == sorted({int(np.argmin(row)) for row in d})
+
+
+def test_the_planner_returns_a_status_and_repeats_itself(hand):
+    tree, sdfs = hand
+    q = _q(tree, 0.04)
+    q[2] += 0.05  # 5 cm above the sphere
+    pb = _problem(tree, sdfs, q)
+    cfg = IpccConfig(exchange=dataclasses.replace(IpccConfig().exchange, max_outer=4))
+    a, b = plan(pb, cfg), plan(pb, cfg)
+    assert a.status == b.status and a.stats["outer_iters"] == b.stats["outer_iters"] == 4
+    np.testing.assert_array_equal(a.trajectory.q, b.trajectory.q)
+
+
+def test_bad_problems_are_refused_with_what_to_pass(hand):
+    tree, sdfs = hand
+    with pytest.raises(ValueError, match=r"q_init must be a finite \(8,\) configuration"):
+        IpccProblem(points=POLES, robot=tree, link_sdfs=sdfs, q_init=np.zeros(3), mass=MASS,
+                    com=np.zeros(3))
+    with pytest.raises(ValueError, match="points must be a finite, non-empty"):
+        IpccProblem(points=np.zeros((0, 3)), robot=tree, link_sdfs=sdfs,
+                    q_init=tree.neutral(), mass=MASS, com=np.zeros(3))
+    with pytest.raises(ValueError, match="oracle must be one of mvo, lso, gso"):
+        IpccConfig(oracle="best")
