@@ -1,7 +1,7 @@
 """IPCC: stable grasps by infinite programming with complementarity constraints (thesis ch. 3).
 
 A grasp is a robot configuration q and a force field z on the object's
-surface cloud Y (eq. 3.2): no cloud point inside a robot link (g >= g_min),
+surface cloud Y (eq. 3.2): no cloud point inside a robot link (g >= 0),
 forces only where the robot touches (g z = 0, on the normal force only),
 inside friction pyramids, and balancing the object's weight. Alg. 3.1 solves
 it with the exchange method of :mod:`contactbench.planners.sip`: an oracle

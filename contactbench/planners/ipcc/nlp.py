@@ -3,7 +3,7 @@
 Variables: the robot configuration q and, per index-point slot, the normal
 force f_n and the d friction-edge forces of eq. 3.3's pyramid. Per used slot:
 
-- g(q, y) ~ g_0 + dg/dq (q - q_k) >= g_min (eq. 3.3b), with
+- g(q, y) ~ g_0 + dg/dq (q - q_k) >= 0 (eq. 3.3b), with
   dg/dq = -n^T J(q_k): the link-fixed point at y moves by J dq, and the
   distance of y to the link changes by minus its normal component;
 - g f_n <= tau_k (eq. 3.3c relaxed; on the normal force only, ch. 3: f_n = 0
@@ -82,7 +82,7 @@ class IpccStructure:
             fz = w[n + s * (1 + d):n + (s + 1) * (1 + d)]
             fn, fe = fz[0], fz[1:]
             gap = g0 + ca.dot(grad, q - q0)
-            add(gap, cfg.g_min, np.inf, s)
+            add(gap, 0.0, np.inf, s)  # eq. 3.3b
             comp_rows.append(add(gap * fn, -np.inf, np.nan, s))  # NaN: tau_k, set per Q_k
             add(p.mu * fn - ca.sum1(fe), 0.0, np.inf, s)
             f = fn * nrm + tj @ fe
@@ -278,8 +278,7 @@ class IpccNLP:
         v_g = np.maximum(b["lbg"] - g, 0) + np.maximum(g - b["ubg"], 0)
         v_x = np.maximum(b["lbx"] - w, 0) + np.maximum(w - b["ubx"], 0)
         pen = self.cloud_penetration(w[: self.n])
-        worst = max(float(pen.max(initial=0.0)) + self.cfg.g_min, 0.0)
-        return np.concatenate([v_g, v_x, [worst]])
+        return np.concatenate([v_g, v_x, [float(pen.max(initial=0.0))]])
 
     def world_forces(self, w: np.ndarray) -> np.ndarray:
         """(M, 3) forces on the object at the index points, in the frames Q_k was built in."""

@@ -64,4 +64,7 @@ class IpccOracle:
                 s, _ = self.score(q, ids, s0, link_of=link)
                 pick = int(ids[int(np.argmax(s))]) if np.isfinite(s).any() else y_m
             out.add(0, self.p.points[pick], pick, self.cfg.d_min)
+            if pick != y_m and dists[row, y_m] <= self.cfg.g_min:
+                # Alg. 3.1 l. 22: a point deeper than g_min joins at once.
+                out.add(0, self.p.points[y_m], y_m, self.cfg.d_min)
         return out

@@ -103,7 +103,8 @@ class IpccConfig:
     score_weights
         (w1, w2) of the LSO / GSO score w1 * (-s_0 . s_z(y, 1)) + w2 * exp(-g / g_scale).
     g_min
-        Penetration allowed per index point (thesis: -1 mm).
+        Alg. 3.1 l. 22: a point deeper than this joins the index set at once
+        (thesis: -1 mm); the constraint itself is g >= 0 (eq. 3.3b).
     d_min
         Index points at least this far apart (SIPCC: 1 mm).
     exchange
