@@ -69,6 +69,7 @@ MODULES: dict[str, tuple[str, ...]] = {
                                         "tests/policies/test_drop_mask.py"),
     "contactbench/planners/sip.py": ("tests/planners/test_sip.py",
                                      "tests/planners/test_sip_rules.py"),
+    "contactbench/planners/ipcc/check.py": ("tests/planners/test_ipcc.py",),
 }
 
 #: Modules of numba kernels. mutmut 3 does not mutate decorated functions, so in their

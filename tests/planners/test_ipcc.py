@@ -201,3 +201,69 @@ def test_bad_problems_are_refused_with_what_to_pass(hand):
                     q_init=tree.neutral(), mass=MASS, com=np.zeros(3))
     with pytest.raises(ValueError, match="oracle must be one of mvo, lso, gso"):
         IpccConfig(oracle="best")
+
+
+def test_the_figures_and_every_failure_message_are_exact(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) - 3e-3)  # 3 mm through
+    q[tree.coordinate_index("panda_finger_joint1")] = 0.0415  # and one limit 1.5 mm past
+    g = _grasp(q, push=0.5, lift=0.4)  # outside the cone, 20% of the weight dropped
+    rep = check_grasp(_problem(tree, sdfs, q), g)
+    assert rep.figures() == {
+        "penetration_sum_m": rep.penetration_sum_m, "penetration_m": rep.max_penetration_m,
+        "comp_gap": rep.comp_gap, "balance_residual": rep.balance_residual,
+        "cone_violation": rep.cone_violation, "joint_limit_excess": rep.joint_limit_excess,
+        "contacts": 2, "check_passed": False}
+    msgs = rep.failures
+    assert msgs[0].startswith("penetration ") and msgs[0].endswith(
+        " m summed over the cloud exceeds 0.001")
+    assert msgs[1] == "balance 0.196 N or N m exceeds 0.01"
+    assert msgs[2].startswith("friction cone ") and msgs[2].endswith(" N exceeds 0.001")
+    assert msgs[3] == "joint limits 0.0015 rad or m exceeds 1e-06"
+    assert len(msgs) == 4
+
+
+def test_the_complementarity_message_names_its_unit(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 3e-3)
+    rep = check_grasp(_problem(tree, sdfs, q), _grasp(q, push=2.0))
+    # 2 pairs x 2 N x 3 mm = 0.012 N m.
+    assert rep.comp_gap == pytest.approx(0.012, rel=0.02)
+    assert rep.failures == [f"complementarity {rep.comp_gap:.3g} N m exceeds 0.01"]
+
+
+def test_torque_is_taken_about_the_centre_of_mass(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 1e-5)
+    pb = _problem(tree, sdfs, q)
+    off = dataclasses.replace(pb, com=np.array([0.0, 0.01, 0.0]))
+    g = _grasp(q)
+    g = dataclasses.replace(g, forces=np.array([[0.0, 1.0, 0.3], [0.0, -1.0, 0.681]]))
+    rep = check_grasp(off, g)
+    # About c = (0, 0.01, 0) the net force is 0 and the torque is about x only:
+    # (-R - c) 0.3 + (R - c) 0.681 = 0.381 R - 0.981 c; about the origin it would be 0.381 R.
+    assert rep.balance_residual == pytest.approx(0.381 * R - 0.981 * 0.01, rel=1e-9)
+    assert rep.failures == []
+    assert check_grasp(pb, g).failures == ["balance 0.0114 N or N m exceeds 0.01"]
+
+
+def test_a_grasp_with_no_contacts_carries_nothing(hand):
+    tree, sdfs = hand
+    q = _q(tree, 0.04)
+    empty = IpccGrasp(q=q, points=np.zeros((0, 3)), forces=np.zeros((0, 3)),
+                      links=np.zeros(0, dtype=np.int64))
+    rep = check_grasp(_problem(tree, sdfs, q), empty)
+    assert (rep.comp_gap, rep.cone_violation, rep.n_contacts) == (0.0, 0.0, 0)
+    assert rep.balance_residual == pytest.approx(MASS * GRAVITY)
+
+
+def test_a_value_at_its_limit_passes_and_contacts_count_above_1e_3_n(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 1e-5)
+    pb = _problem(tree, sdfs, q)
+    g = _grasp(q, lift=0.4)
+    at = check_grasp(pb, g).balance_residual
+    tol = dataclasses.replace(IpccConfig().check, balance=at)
+    assert check_grasp(pb, g, tol).failures == []
+    tiny = dataclasses.replace(g, forces=np.array([[0.0, 1e-3, 0.0], [0.0, -1.001e-3, 0.0]]))
+    assert check_grasp(pb, tiny).n_contacts == 1
