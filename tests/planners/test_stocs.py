@@ -415,3 +415,16 @@ def test_checker_rejects_friction_that_drives_the_slide(cube_result):
     rep = check_trajectory(prob, dataclasses.replace(res.trajectory, contact_forces=forces))
     assert rep.friction_power > 1e-3 and rep.cone_violation <= 1e-3
     assert any(f.startswith("friction power") for f in rep.failures)
+
+
+def test_min_slots_sets_the_first_structure_and_is_validated(cube_result):
+    from contactbench.planners.stocs import StocsNLP
+
+    prob, _ = cube_result
+    assert StocsNLP(prob, StocsConfig()).structure(3).slots == 4
+    nlp = StocsNLP(prob, StocsConfig(min_slots=8))
+    assert nlp.structure(3).slots == 8
+    assert nlp.structure(7).slots == 8 and nlp.structures_built == [8]  # reused
+    assert nlp.structure(9).slots == 12
+    with pytest.raises(ValueError, match="min_slots must be >= 1; got 0"):
+        StocsConfig(min_slots=0)

@@ -516,3 +516,12 @@ def test_cli_solver_settings_override_every_task(monkeypatch):
     res = runner.invoke(app, [*args, "--mu-strategy", "monotone", "--proximal-weight", "3"])
     assert res.exit_code == 0, res.output
     assert seen == [("monotone", 3.0), ("monotone", 3.0)]
+
+
+def test_reproduce_and_the_suite_derive_from_min_slots(tasks):
+    from contactbench.reproduce.stocs.run import MIN_SLOTS, _config
+    from contactbench.reproduce.stocs.suite import suite_config
+
+    assert MIN_SLOTS == 8
+    assert _config(tasks["plane_box_push"], "tamvo+sd+ts", 60.0, None).min_slots == MIN_SLOTS
+    assert suite_config().min_slots == MIN_SLOTS

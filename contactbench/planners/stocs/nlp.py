@@ -146,7 +146,7 @@ class StocsNLP:
         fits = [n for n in self._structures if needed <= n <= 2 * max(needed, 2)]
         if fits:
             return self._structures[min(fits)]
-        st = MpccStructure(self.p, self.cfg, slot_bucket(needed))
+        st = MpccStructure(self.p, self.cfg, slot_bucket(max(needed, self.cfg.min_slots)))
         self._structures[st.slots] = st
         return st
 

@@ -230,9 +230,14 @@ class StocsConfig:
     # rho of rho * ||x - x_k||^2 over poses and velocities, the part SNOPT's warm-started
     # active set plays in STOCS-3D; not in Alg. 4.1, so off unless a task sets it.
     proximal_weight: float = 0.0
+    # Index-point slots of the first structure derived: each new slot count derives the
+    # MPCC's Hessian again (about 1 s here), and padded slots cost little in the solve.
+    min_slots: int = 4
     verbose: bool = False
 
     def __post_init__(self) -> None:
+        if self.min_slots < 1:
+            raise ValueError(f"min_slots must be >= 1; got {self.min_slots!r}")
         if not (self.proximal_weight >= 0):
             raise ValueError(f"proximal_weight must be >= 0; got {self.proximal_weight!r}")
         if self.mu_strategy not in MU_STRATEGIES:

@@ -20,6 +20,11 @@ from contactbench.reproduce.stocs.tasks import StocsTask
 ORACLES = ("mvo", "tamvo", "tamvo+sd", "tamvo+ts", "tamvo+sd+ts")
 """The oracle variants of thesis Figs. 4.7 / 4.8 (see :meth:`OracleConfig.named`)."""
 
+MIN_SLOTS = 8
+"""StocsConfig.min_slots of every reproduce task: from 4 slots up, the box push, mustard,
+sphere roll and tool derived 3-4 structures, about half of each plan's time (BENCHMARKS.md,
+"STOCS speed: fewer structures")."""
+
 GEOMETRY_ERROR = "GEOMETRY_ERROR"
 """Row status: the task's geometry could not be built (a MeshError or ValueError)."""
 ERROR = "ERROR"
@@ -27,8 +32,8 @@ ERROR = "ERROR"
 INTERRUPTED = "INTERRUPTED"
 """Row status: the batch was interrupted (Ctrl-C) before the task finished."""
 
-__all__ = ["ERROR", "GEOMETRY_ERROR", "INTERRUPTED", "ORACLES", "failed_row", "run_task",
-           "run_tasks"]
+__all__ = ["ERROR", "GEOMETRY_ERROR", "INTERRUPTED", "MIN_SLOTS", "ORACLES", "failed_row",
+           "run_task", "run_tasks"]
 
 _STATS = ("time_oracle_s", "time_setup_s", "time_solve_s", "time_derive_s",
           "time_line_search_s")
@@ -47,7 +52,7 @@ def _num(x: Any) -> float | None:
 def _config(task: StocsTask, oracle: str, time_limit: float, max_outer: int | None
             ) -> StocsConfig:
     return StocsConfig(
-        mu_strategy=task.mu_strategy,
+        mu_strategy=task.mu_strategy, min_slots=MIN_SLOTS,
         **({} if task.proximal_weight is None else {"proximal_weight": task.proximal_weight}),
         oracle=sip.OracleConfig.named(oracle, d_min=task.d_min, d_max=task.d_max),
         exchange=sip.ExchangeConfig(time_limit=float(time_limit),

@@ -82,7 +82,7 @@ from contactbench.geometry.mesh import is_open_surface
 from contactbench.geometry.transforms import quat_to_matrix, rotvec_to_quat
 from contactbench.planners import sip
 from contactbench.planners.stocs import ManipulatorContact, StocsConfig, StocsProblem, plan
-from contactbench.reproduce.stocs.run import ERROR, GEOMETRY_ERROR
+from contactbench.reproduce.stocs.run import ERROR, GEOMETRY_ERROR, MIN_SLOTS
 from contactbench.reproduce.stocs.settle import settle_pose
 from contactbench.reproduce.stocs.tasks import OracleThresholds, Relaxation, StocsTask
 
@@ -334,7 +334,7 @@ def suite_config(time_limit: float = DEFAULT_TIME_LIMIT_S) -> StocsConfig:
     """What :func:`~contactbench.reproduce.stocs.run_task` plans a default-field task with."""
     defaults = StocsTask.__dataclass_fields__
     oracle = OracleThresholds()
-    return StocsConfig(mu_strategy=defaults["mu_strategy"].default,
+    return StocsConfig(mu_strategy=defaults["mu_strategy"].default, min_slots=MIN_SLOTS,
                        oracle=sip.OracleConfig.named(ORACLE, d_min=oracle.d_min,
                                                      d_max=oracle.d_max),
                        exchange=sip.ExchangeConfig(time_limit=float(time_limit)))
