@@ -267,3 +267,25 @@ def test_a_value_at_its_limit_passes_and_contacts_count_above_1e_3_n(hand):
     assert check_grasp(pb, g, tol).failures == []
     tiny = dataclasses.replace(g, forces=np.array([[0.0, 1e-3, 0.0], [0.0, -1.001e-3, 0.0]]))
     assert check_grasp(pb, tiny).n_contacts == 1
+
+
+def test_the_balance_residual_is_the_largest_component(hand):
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 1e-5)
+    off = dataclasses.replace(_problem(tree, sdfs, q), com=np.array([0.005, 0.01, 0.0]))
+    g = dataclasses.replace(_grasp(q), forces=np.array([[0.0, 1.0, 0.3], [0.0, -1.0, 0.681]]))
+    # Torque (0.381 R - 0.981 * 0.01, 0.005 * 0.981, 0): the y component is the largest.
+    assert check_grasp(off, g).balance_residual == pytest.approx(0.005 * 0.981, rel=1e-9)
+
+
+def test_the_gap_weighs_each_pair_by_its_own_normal_force(hand):
+    tree, sdfs = hand
+    # Weighed by at least 1 N, the 6 mm gap would give 0.012 N m, over the limit.
+    q = _q(tree, _touch(tree, sdfs) + 8e-3)
+    rep = check_grasp(_problem(tree, sdfs, q), _grasp(q, push=0.75))
+    assert rep.comp_gap == pytest.approx(2 * 0.75 * 8e-3, rel=0.02)  # 0.012 N m
+    assert [f.split(" ")[0] for f in rep.failures] == ["complementarity"]
+    q = _q(tree, _touch(tree, sdfs) + 6e-3)
+    rep = check_grasp(_problem(tree, sdfs, q), _grasp(q, push=0.75))
+    assert rep.comp_gap == pytest.approx(2 * 0.75 * 6e-3, rel=0.02)  # 0.009 N m
+    assert rep.failures == []
