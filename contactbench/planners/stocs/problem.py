@@ -231,7 +231,7 @@ class StocsConfig:
     # active set plays in STOCS-3D; not in Alg. 4.1, so off unless a task sets it.
     proximal_weight: float = 0.0
     # Index-point slots of the first structure derived: each new slot count derives the
-    # MPCC's Hessian again (about 1 s here), and padded slots cost little in the solve.
+    # MPCC's Hessian again, and padded slots cost little in the solve.
     min_slots: int = 4
     verbose: bool = False
 

@@ -21,9 +21,9 @@ ORACLES = ("mvo", "tamvo", "tamvo+sd", "tamvo+ts", "tamvo+sd+ts")
 """The oracle variants of thesis Figs. 4.7 / 4.8 (see :meth:`OracleConfig.named`)."""
 
 MIN_SLOTS = 8
-"""StocsConfig.min_slots of every reproduce task: from 4 slots up, the box push, mustard,
-sphere roll and tool derived 3-4 structures, about half of each plan's time (BENCHMARKS.md,
-"STOCS speed: fewer structures")."""
+"""StocsConfig.min_slots of every reproduce task: starting at 8 slots instead of 4 derives
+fewer structures; in one A/B run on six tasks it was 1.7-1.9x faster on the tool and the
+shoe and the same (0.98-1.05x) on the others (BENCHMARKS.md, benchmarks/stocs_ab.py)."""
 
 GEOMETRY_ERROR = "GEOMETRY_ERROR"
 """Row status: the task's geometry could not be built (a MeshError or ValueError)."""
