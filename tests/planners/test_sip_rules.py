@@ -869,3 +869,10 @@ def test_deletion_keep_if_must_be_named():
     with pytest.raises(ValueError) as e:
         sip.DeletionRule(keep_if="any")
     assert _message(e) == "keep_if must be 'both' or 'either'; got 'any'"
+
+
+def test_deletion_keep_if_either_keeps_a_point_exactly_at_either_limit():
+    rule = sip.DeletionRule(z_min=0.01, g_max=1e-2, keep_if="either")
+    # At z_min exactly and far; idle and at g_max exactly: both stay.
+    assert rule.masks([np.array([0.01, 0.0])], [np.array([0.5, 1e-2])])[0].tolist() == [
+        True, True]
