@@ -289,3 +289,43 @@ def test_the_gap_weighs_each_pair_by_its_own_normal_force(hand):
     rep = check_grasp(_problem(tree, sdfs, q), _grasp(q, push=0.75))
     assert rep.comp_gap == pytest.approx(2 * 0.75 * 6e-3, rel=0.02)  # 0.009 N m
     assert rep.failures == []
+
+
+def test_the_nlp_balance_rows_are_the_wrench_of_its_forces(hand):
+    # The MPCC's force and torque rows against the numpy wrench of the same forces
+    # (normals and pyramid edges as the checker sees them), for arbitrary forces.
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 2e-3)
+    pb = _problem(tree, sdfs, q)
+    nlp = IpccNLP(pb, IpccConfig())
+    index = sip.IndexSet(1)
+    for i, y in enumerate(POLES):
+        index.add(0, y, i, 1e-3)
+    nlp.build(index, 0, q)
+    rng = np.random.default_rng(0)
+    z = [rng.uniform(0.0, 1.0, (2, 1 + pb.friction_edges))]
+    w = nlp.pack(q, z)
+    f = nlp.world_forces(w)
+    want = np.r_[pb.gravity_force + f.sum(axis=0), np.cross(POLES - pb.com, f).sum(axis=0)]
+    got = nlp._g(w)[nlp._built["structure"].balance_rows]
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    # And the force of each point is f_n n + sum_j f_j t_j with unit tangents t_j.
+    lin = nlp._built["lin"]
+    np.testing.assert_allclose(np.linalg.norm(lin["edges"], axis=2), 1.0)
+    np.testing.assert_allclose(np.einsum("mi,mji->mj", lin["normal"], lin["edges"]), 0.0,
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("oracle", ["lso", "mvo"])
+def test_the_hand_grasps_the_sphere_from_a_close_start(hand, oracle):
+    # Fingers open, 1 cm off each pole. Not yet robust: the same start on the coarser
+    # 4 mm cloud of _problem, or 1-2 cm higher, ends INFEASIBLE.
+    tree, sdfs = hand
+    sphere = trimesh.creation.icosphere(4, R)
+    pb = IpccProblem(points=surface_points(sphere, 2e-3, seed=0).points, robot=tree,
+                     link_sdfs=sdfs, q_init=_q(tree, 0.04), mass=MASS, com=np.zeros(3))
+    res = plan(pb, IpccConfig(oracle=oracle))
+    assert res.status.value == "SUCCESS", res.diagnostics
+    rep = check_grasp(pb, res.trajectory)
+    assert rep.passed and rep.n_contacts >= 2
+    assert rep.balance_residual < 1e-2 and rep.penetration_sum_m < 1e-3

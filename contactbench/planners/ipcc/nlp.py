@@ -193,8 +193,8 @@ class IpccNLP:
             par[:m, 0] = lin["g0"]
             par[:m, 1:1 + self.n] = lin["grad"]
             par[:m, 1 + self.n:4 + self.n] = lin["normal"]
-            par[:m, 4 + self.n:4 + self.n + 3 * self.d] = np.transpose(
-                lin["edges"], (0, 2, 1)).reshape(m, -1)
+            # Edge after edge: CasADi's reshape to (3, d) is column-major.
+            par[:m, 4 + self.n:4 + self.n + 3 * self.d] = lin["edges"].reshape(m, -1)
             par[:m, 4 + self.n + 3 * self.d:] = lin["lever"]
         values = np.concatenate([x[: self.n], par.ravel()])
         tau = self.cfg.tau(k)

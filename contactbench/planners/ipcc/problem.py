@@ -138,8 +138,10 @@ class IpccConfig:
     config_weight: float = 1e-1
     force_max: float = 100.0
     # A box on each coordinate's change per inner solve (m or rad): the SDF model is
-    # first order, and SIPCC bounds SNOPT's major steps (0.005) to the same end.
-    trust_region: float = 0.02
+    # first order, and SIPCC bounds SNOPT's major steps (0.005) to the same end. Panda
+    # hand on a 3 cm sphere from 7 starts / oracles: 5 solved at 1 cm, 1 at 5 mm, and
+    # the centred start not at 2 cm.
+    trust_region: float = 0.01
     check: IpccCheckTolerances = field(default_factory=IpccCheckTolerances)
     ipopt_tol: float = 1e-6
 
