@@ -9,12 +9,13 @@ as its ``__main__`` times it, after building the SDFs; ours: the planner's
 ``time_s``, after building the geometry). Only tasks on the same meshes are
 compared (:data:`PAIRS`).
 
+    # SIDE_VENV and STOCS3D_DIR are folders of your choice, outside this repository.
     # klampt 0.10 renamed the SDF geometry type STOCS-3D asserts on ('VolumeGrid').
-    python -m venv /tmp/s3 && /tmp/s3/bin/pip install drake "klampt<0.10" open3d trimesh \
-        scipy osqp PyOpenGL
-    git clone https://github.com/zmccmzty/STOCS-3D /tmp/stocs3d
-    OMP_NUM_THREADS=1 python benchmarks/stocs3d_side_by_side.py --stocs3d /tmp/stocs3d \
-        --stocs3d-python /tmp/s3/bin/python --assets-dir ../shared/assets/stocs3d \
+    python -m venv SIDE_VENV && SIDE_VENV/bin/pip install drake "klampt<0.10" open3d \
+        trimesh scipy osqp PyOpenGL
+    git clone https://github.com/zmccmzty/STOCS-3D STOCS3D_DIR
+    OMP_NUM_THREADS=1 python benchmarks/stocs3d_side_by_side.py --stocs3d STOCS3D_DIR \
+        --stocs3d-python SIDE_VENV/bin/python --assets-dir "$CONTACTBENCH_ASSETS_DIR" \
         --json benchmarks/results/stocs3d_side_by_side.json
 """
 

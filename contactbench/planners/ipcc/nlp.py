@@ -21,12 +21,10 @@ unbounded rows.
 
 from __future__ import annotations
 
-import time
-
 import casadi as ca
 import numpy as np
 
-from contactbench.planners import sip
+from contactbench.planners import casadi_nlp, sip
 from contactbench.planners.ipcc.problem import IpccConfig, IpccProblem
 from contactbench.planners.stocs.structure import slot_bucket
 
@@ -99,18 +97,7 @@ class IpccStructure:
         self.f = ca.Function("f", [w, par], [obj])
         self.g = ca.Function("g", [w, par], [gv])
         self.oracle = ca.Function("ipcc_nlp", [w, par], [obj, gv], ["x", "p"], ["f", "g"])
-        t0 = time.perf_counter()
-        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", gv.numel())
-        hess = ca.triu(ca.hessian(lam_f * obj + ca.dot(lam_g, gv), w)[0])
-        self.derived = {
-            "grad_f": ca.Function("grad_f", [w, par], [obj, ca.gradient(obj, w)],
-                                  ["x", "p"], ["f", "grad_f_x"]),
-            "jac_g": ca.Function("jac_g", [w, par], [gv, ca.jacobian(gv, w)],
-                                 ["x", "p"], ["g", "jac_g_x"]),
-            "hess_lag": ca.Function("hess_lag", [w, par, lam_f, lam_g], [hess],
-                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-        }
-        self.derive_s = time.perf_counter() - t0
+        self.derived, self.derive_s = casadi_nlp.derive(obj, gv, w, par)
 
     def solver(self, options: dict) -> ca.Function:
         return ca.nlpsol("ipcc", "ipopt", self.oracle, {**options, **self.derived})
@@ -227,25 +214,11 @@ class IpccNLP:
         return w[: self.n].copy(), [w[self.n:].reshape(-1, 1 + self.d)[:m].copy()]
 
     def solve(self, w0: np.ndarray, max_iter: int, time_left: float) -> sip.InnerSolution:
-        b = self._built
-        t0 = time.perf_counter()
-        solver = b["structure"].solver({
-            "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": int(max_iter),
-            "ipopt.max_cpu_time": max(float(time_left), 1.0), "ipopt.tol": self.cfg.ipopt_tol,
-            "ipopt.sb": "yes"})
-        derive_s = b["derive_s"] + time.perf_counter() - t0
-        w0c = np.clip(w0, b["lbx"], b["ubx"])
-        try:
-            out = solver(x0=w0c, p=b["params"], lbx=b["lbx"], ubx=b["ubx"], lbg=b["lbg"],
-                         ubg=b["ubg"])
-        except RuntimeError as exc:  # IPOPT evaluation errors come back as exceptions
-            return sip.InnerSolution(w0, False, False, 0, f"solver error: {exc}", derive_s)
-        st = solver.stats()
-        status = st.get("return_status", "")
-        return sip.InnerSolution(
-            w=np.asarray(out["x"]).ravel(), success=bool(st.get("success", False)),
-            infeasible=status == "Infeasible_Problem_Detected",
-            iterations=int(st.get("iter_count", 0)), message=status, derive_s=derive_s)
+        options = {"ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": int(max_iter),
+                   "ipopt.max_cpu_time": max(float(time_left), 1.0),
+                   "ipopt.tol": self.cfg.ipopt_tol, "ipopt.sb": "yes"}
+        return casadi_nlp.solve(lambda: self._built["structure"].solver(options), w0,
+                                self._built)
 
     def interpolate(self, w0: np.ndarray, w1: np.ndarray, alpha: float) -> np.ndarray:
         w = (1 - alpha) * w0 + alpha * w1

@@ -7,8 +7,6 @@ the variables, constraints and the first-order SDF model are described in
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from contactbench.geometry.queries import closest_points
@@ -20,7 +18,7 @@ from contactbench.geometry.transforms import (
     rotvec_to_quat,
     xz_to_se3,
 )
-from contactbench.planners import sip
+from contactbench.planners import casadi_nlp, sip
 from contactbench.planners.stocs.problem import StocsConfig, StocsProblem, StocsTrajectory
 from contactbench.planners.stocs.structure import (
     PAD_SLOT,
@@ -243,22 +241,9 @@ class StocsNLP:
 
     # -- solve and measure -------------------------------------------------------------
     def solve(self, w0: np.ndarray, max_iter: int, time_left: float) -> sip.InnerSolution:
-        b = self._built
-        t0 = time.perf_counter()
-        solver = b["structure"].solver(self._ipopt(max_iter, time_left))
-        derive_s = b["derive_s"] + time.perf_counter() - t0
-        w0c = np.clip(w0, b["lbx"], b["ubx"])
-        try:
-            out = solver(x0=w0c, p=b["params"], lbx=b["lbx"], ubx=b["ubx"], lbg=b["lbg"],
-                         ubg=b["ubg"])
-        except RuntimeError as exc:  # IPOPT evaluation errors come back as exceptions
-            return sip.InnerSolution(w0, False, False, 0, f"solver error: {exc}", derive_s)
-        st = solver.stats()
-        status = st.get("return_status", "")
-        return sip.InnerSolution(
-            w=np.asarray(out["x"]).ravel(), success=bool(st.get("success", False)),
-            infeasible=status == "Infeasible_Problem_Detected",
-            iterations=int(st.get("iter_count", 0)), message=status, derive_s=derive_s)
+        options = self._ipopt(max_iter, time_left)
+        return casadi_nlp.solve(lambda: self._built["structure"].solver(options), w0,
+                                self._built)
 
     def step_norm(self, w0: np.ndarray, w1: np.ndarray) -> float:
         """||[dx, dz]|| with dz measured on the contact force vectors.

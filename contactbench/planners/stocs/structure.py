@@ -13,12 +13,12 @@ feasible set.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from contactbench.planners import casadi_nlp
 from contactbench.planners.stocs.problem import GRAVITY, StocsConfig, StocsProblem
 
 # Per slot: y (3, object frame), pw0 (3) and phi0 (1) the point's world position
@@ -237,19 +237,7 @@ class MpccStructure:
         self.oracle = ca.Function("stocs_nlp", [w, par], [obj, gv], ["x", "p"], ["f", "g"])
         self.f = ca.Function("f", [w, par], [obj])
         self.g = ca.Function("g", [w, par], [gv])
-        t0 = time.perf_counter()
-        lam_f = ca.SX.sym("lam_f")
-        lam_g = ca.SX.sym("lam_g", gv.numel())
-        hess = ca.triu(ca.hessian(lam_f * obj + ca.dot(lam_g, gv), w)[0])
-        self.derived = {
-            "grad_f": ca.Function("grad_f", [w, par], [obj, ca.gradient(obj, w)],
-                                  ["x", "p"], ["f", "grad_f_x"]),
-            "jac_g": ca.Function("jac_g", [w, par], [gv, ca.jacobian(gv, w)],
-                                 ["x", "p"], ["g", "jac_g_x"]),
-            "hess_lag": ca.Function("hess_lag", [w, par, lam_f, lam_g], [hess],
-                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-        }
-        self.derive_s = time.perf_counter() - t0
+        self.derived, self.derive_s = casadi_nlp.derive(obj, gv, w, par)
 
     @staticmethod
     def knot(kv, planar: bool):
