@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from contactbench.geometry.robots.kinematics import KinematicTree
 from contactbench.geometry.sdf import SDFGrid, build_sdf, check_points
@@ -132,6 +133,86 @@ class LinkSDFs:
             out[k] = grid.value((pts - t[:3, 3]) @ t[:3, :3])
         return out
 
+    def _local(self, frame: np.ndarray, pts: np.ndarray) -> np.ndarray:
+        # Row vectors: R^T (p - t) is (p - t) @ R.
+        return (pts - frame[:3, 3]) @ frame[:3, :3]
+
+    def nearest_per_link(self, q: np.ndarray, points_world: np.ndarray,
+                         kdtree: cKDTree | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Per link, the point of smallest signed distance: ``link_distances`` argmin, faster.
+
+        Parameters
+        ----------
+        q : (dof,) float64
+        points_world : (N, 3) float64
+        kdtree
+            A ``cKDTree`` of ``points_world`` (built here if None; pass one
+            to reuse it across calls).
+
+        Returns
+        -------
+        ids : (L,) int64
+            Row ``k`` is link ``links[k]``: the same index as
+            ``link_distances(q, points_world)[k].argmin()``, ties included.
+        values : (L,) float64
+            Their signed distances.
+
+        Notes
+        -----
+        Exact, not approximate: with ``v`` the value at the point nearest the
+        grid box's centre ``c`` and ``h`` the box's half-diagonal, a point
+        farther than ``h + max(v, 0)`` from ``c`` lies farther than
+        ``max(v, 0)`` from the box, and outside its box a grid's value is at
+        least that distance (:meth:`SDFGrid.value`), so only the points
+        inside that ball are looked up.
+        """
+        frames = self._frames(q)
+        pts = check_points(points_world, "points_world")
+        tree = cKDTree(pts) if kdtree is None else kdtree
+        ids = np.zeros(len(self.links), dtype=np.int64)
+        vals = np.zeros(len(self.links))
+        for k, (grid, t) in enumerate(zip(self.grids, frames, strict=True)):
+            centre, half = _grid_ball(grid)
+            c_w = t[:3, :3] @ centre + t[:3, 3]
+            if grid.encloses_solid:
+                _, i_nn = tree.query(c_w)
+                v_nn = float(grid.value(self._local(t, pts[i_nn][None]))[0])
+                # The slack covers rounding between the world and the link frame.
+                cand = np.asarray(sorted(tree.query_ball_point(
+                    c_w, half + max(v_nn, 0.0) + 1e-9)), dtype=np.int64)
+            else:  # a cropped grid has no lower bound outside it: look everything up
+                cand = np.arange(len(pts))
+            v = grid.value(self._local(t, pts[cand]))
+            j = int(np.argmin(v))
+            ids[k], vals[k] = cand[j], v[j]
+        return ids, vals
+
+    def points_near(self, q: np.ndarray, points_world: np.ndarray, margin: float,
+                    kdtree: cKDTree | None = None) -> np.ndarray:
+        """Indices (sorted, int64) of the points within ``margin`` of some link mesh's box.
+
+        Every point that can be inside a link, or within ``margin`` of one,
+        is among them: a superset of the penetrating points for
+        ``margin >= 0``, found through ``kdtree`` (a ``cKDTree`` of
+        ``points_world``, built here if None) instead of a box test of every
+        point against every link.
+        """
+        frames = self.tree.link_transforms(np.asarray(q, dtype=np.float64))
+        pts = check_points(points_world, "points_world")
+        tree = cKDTree(pts) if kdtree is None else kdtree
+        keep: list[np.ndarray] = []
+        for i in self.links:
+            lo, hi = self.tree.links[i].mesh.bounds
+            lo, hi = lo - margin, hi + margin
+            t = frames[i]
+            c_w = t[:3, :3] @ (0.5 * (lo + hi)) + t[:3, 3]
+            cand = np.asarray(tree.query_ball_point(c_w, 0.5 * float(np.linalg.norm(hi - lo))
+                                                    + 1e-9), dtype=np.int64)
+            if len(cand):
+                local = self._local(t, pts[cand])
+                keep.append(cand[np.all((local >= lo) & (local <= hi), axis=1)])
+        return np.unique(np.concatenate(keep)) if keep else np.zeros(0, dtype=np.int64)
+
     def distance(self, q: np.ndarray, points_world: np.ndarray) -> RobotDistance:
         """Signed distance of world points to the robot at ``q``, with the nearest link's normal.
 
@@ -170,6 +251,12 @@ class LinkSDFs:
         norm = np.linalg.norm(normal, axis=1, keepdims=True)
         normal = np.divide(normal, norm, out=np.zeros_like(normal), where=norm > 1e-12)
         return RobotDistance(best, np.asarray(self.links, dtype=np.int64)[arg], normal)
+
+
+def _grid_ball(grid: SDFGrid) -> tuple[np.ndarray, float]:
+    """(centre (3,), half-diagonal) of a grid's box, in its frame."""
+    ext = (np.asarray(grid.values.shape, dtype=np.float64) - 1.0) * grid.resolution
+    return grid.origin + 0.5 * ext, 0.5 * float(np.linalg.norm(ext))
 
 
 __all__ = ["DEFAULT_RESOLUTION_M", "LinkSDFs", "RobotDistance"]

@@ -9,13 +9,13 @@ of each link is then exact).
 Layout (palm frame: origin at the palm's centre, +z the palm normal towards
 the object, fingers pointing +z)::
 
-    palm            box 0.09 x 0.09 x 0.05 m centred on the origin (so its
+    palm            box 0.12 x 0.12 x 0.05 m centred on the origin (so its
                     centre of mass is the link origin, and pybullet's base pose
                     is the palm frame)
-    finger_middle   mounted at (+0.03, 0, 0.025), curls towards -x
+    finger_middle   mounted at (+0.045, 0, 0.025), curls towards -x
                     (the Robotiq's finger A, the "thumb")
-    finger_1        mounted at (-0.03, +0.03, 0.025), curls towards +x
-    finger_2        mounted at (-0.03, -0.03, 0.025), curls towards +x
+    finger_1        mounted at (-0.045, +0.045, 0.025), curls towards +x
+    finger_2        mounted at (-0.045, -0.045, 0.025), curls towards +x
 
 Each finger is ``link_0`` (a 0.02 x 0.02 x 0.015 m knuckle block on the palm)
 and three phalanges ``link_1..3`` (capsules of radius 0.01 m, i.e. 0.02 m
@@ -26,7 +26,12 @@ thick, 0.05 / 0.04 / 0.03 m between joint centres), with 4 revolute joints:
                           turns the finger about +z, except finger_2 whose
                           axis is -z, so positive spreads fingers 1 and 2
                           apart and negative brings them together
-``<finger>_joint_1``      proximal, from the palm normal: 0.0495 to 1.2218 rad
+``<finger>_joint_1``      proximal, from the palm normal: -0.25 to 1.2218 rad
+                          (the Robotiq's lower limit is 0.0495; its linkage
+                          opens the tips to 155 mm, which a chain of straight
+                          capsules reaches only by splaying outwards: at -0.25
+                          the tips are 0.154 m apart, so the thesis' 0.126 m
+                          sphere fits between open fingers)
 ``<finger>_joint_2``      middle: 0 to 1.5708 rad
 ``<finger>_joint_3``      distal: -0.70 to 0.47 rad, the Robotiq's -1.2217 to
                           -0.0523 rad shifted by the 0.52 rad bend its
@@ -64,7 +69,7 @@ from contactbench.geometry.robots.urdf import round_segments, write_urdf
 FINGERS = ("finger_1", "finger_2", "finger_middle")
 #: Joint limits (rad), from the Robotiq 3-finger description (module docstring).
 PALM_LIMITS = (-0.1784, 0.192)
-JOINT_LIMITS = ((0.0495, 1.2218), (0.0, 1.5708), (-0.70, 0.47))
+JOINT_LIMITS = ((-0.25, 1.2218), (0.0, 1.5708), (-0.70, 0.47))
 #: Aluminium, for the masses :func:`to_urdf` writes.
 DENSITY = 2700.0
 
@@ -93,8 +98,8 @@ class ThreeFingerParams:
         18 DoF) or fix it (11 joints, the Robotiq's).
     """
 
-    palm_size: tuple[float, float, float] = (0.09, 0.09, 0.05)
-    finger_offset: float = 0.03
+    palm_size: tuple[float, float, float] = (0.12, 0.12, 0.05)
+    finger_offset: float = 0.045
     knuckle_height: float = 0.015
     phalanx_lengths: tuple[float, float, float] = (0.05, 0.04, 0.03)
     radius: float = 0.01
@@ -198,7 +203,7 @@ def to_urdf(path: str | Path, params: ThreeFingerParams | None = None, *,
     params
         Dimensions (default :class:`ThreeFingerParams`).
     density
-        kg/m^3 for the link masses (aluminium by default: a 1.1 kg palm).
+        kg/m^3 for the link masses (aluminium by default: a 1.9 kg palm).
 
     Returns
     -------

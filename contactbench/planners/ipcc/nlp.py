@@ -21,8 +21,11 @@ unbounded rows.
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 import numpy as np
+from scipy.spatial import cKDTree
 
 from contactbench.planners import casadi_nlp, sip
 from contactbench.planners.ipcc.problem import IpccConfig, IpccProblem
@@ -47,18 +50,27 @@ def tangents(normals: np.ndarray, d: int) -> np.ndarray:
 
 
 class IpccStructure:
-    """Q(Y) with ``slots`` index-point slots, derived once (module docstring)."""
+    """Q(Y) with ``slots`` index-point slots, derived once (module docstring).
 
-    def __init__(self, problem: IpccProblem, cfg: IpccConfig, slots: int) -> None:
-        p, n, d = problem, problem.robot.dof, problem.friction_edges
+    Nothing of one problem is baked in: the parameters are q_k, q_init, the
+    object's weight and mu, then each slot's linearisation, so one structure
+    serves every problem of the same DoF, pyramid and objective weights
+    (:func:`structure_for` keeps them across plans).
+    """
+
+    def __init__(self, dof: int, edges: int, slots: int, force_weight: float,
+                 config_weight: float) -> None:
+        n, d = dof, edges
         self.slots, self.n, self.d = slots, n, d
         self.per_slot = 1 + n + 3 + 3 * d + 3
+        self.head = 2 * n + 4
         self.size = n + slots * (1 + d)
         w = ca.SX.sym("w", self.size)
-        par = ca.SX.sym("p", n + slots * self.per_slot)
-        q, q0 = w[:n], par[:n]
+        par = ca.SX.sym("p", self.head + slots * self.per_slot)
+        q, q0, q_init = w[:n], par[:n], par[n:2 * n]
+        weight, mu = par[2 * n:2 * n + 3], par[2 * n + 3]
         g, lo_used, hi_used, slot_of, comp_rows = [], [], [], [], []
-        force, torque = ca.SX(ca.DM(p.gravity_force)), ca.SX.zeros(3)
+        force, torque = weight, ca.SX.zeros(3)
         rows = 0
 
         def add(expr, lo, hi, s):
@@ -72,7 +84,7 @@ class IpccStructure:
             return rows - k
 
         for s in range(slots):
-            o = n + s * self.per_slot
+            o = self.head + s * self.per_slot
             g0, grad = par[o], par[o + 1:o + 1 + n]
             nrm = par[o + 1 + n:o + 4 + n]
             tj = ca.reshape(par[o + 4 + n:o + 4 + n + 3 * d], 3, d)
@@ -82,14 +94,13 @@ class IpccStructure:
             gap = g0 + ca.dot(grad, q - q0)
             add(gap, 0.0, np.inf, s)  # eq. 3.3b
             comp_rows.append(add(gap * fn, -np.inf, np.nan, s))  # NaN: tau_k, set per Q_k
-            add(p.mu * fn - ca.sum1(fe), 0.0, np.inf, s)
+            add(mu * fn - ca.sum1(fe), 0.0, np.inf, s)
             f = fn * nrm + tj @ fe
             force += f
             torque += ca.cross(r, f)
         bal = add(ca.vertcat(force, torque), 0.0, 0.0, -1)
         gv = ca.vertcat(*g)
-        obj = (cfg.force_weight * ca.sumsqr(w[n:])
-               + cfg.config_weight * ca.sumsqr(q - ca.DM(p.q_init)))
+        obj = force_weight * ca.sumsqr(w[n:]) + config_weight * ca.sumsqr(q - q_init)
         self.lbg_used, self.ubg_used = np.concatenate(lo_used), np.concatenate(hi_used)
         self.g_slot = np.concatenate(slot_of).astype(np.int64)
         self.comp_rows = np.asarray(comp_rows, dtype=np.int64)
@@ -103,30 +114,35 @@ class IpccStructure:
         return ca.nlpsol("ipcc", "ipopt", self.oracle, {**options, **self.derived})
 
 
+@functools.lru_cache(maxsize=64)
+def structure_for(dof: int, edges: int, slots: int, force_weight: float,
+                  config_weight: float) -> IpccStructure:
+    """The :class:`IpccStructure` of these sizes, derived on first use and then reused.
+
+    A sweep of many starts (Table 3.2) derives each slot count once, not
+    once per start; the structures hold no problem data.
+    """
+    return IpccStructure(dof, edges, slots, force_weight, config_weight)
+
+
 class IpccNLP:
     """The exchange problem of IPCC (a :class:`~contactbench.planners.sip.ExchangeProblem`)."""
 
     n_steps = 1
 
-    def __init__(self, problem: IpccProblem, cfg: IpccConfig) -> None:
+    def __init__(self, problem: IpccProblem, cfg: IpccConfig,
+                 kdtree: cKDTree | None = None) -> None:
         self.p, self.cfg = problem, cfg
         self.n, self.d = problem.robot.dof, problem.friction_edges
         self._structures: dict[int, IpccStructure] = {}
         self._built: dict | None = None
-        # Link boxes (link frame) to find the cloud points that can touch the robot.
-        self._boxes = {i: link.mesh.bounds for i, link in enumerate(problem.robot.links)
-                       if link.mesh is not None}
+        self._derived_now = 0.0
+        self.kdtree = cKDTree(problem.points) if kdtree is None else kdtree
 
     # -- geometry -------------------------------------------------------------------
     def near_robot(self, q: np.ndarray, margin: float) -> np.ndarray:
         """Indices of cloud points within ``margin`` of some link's box at q."""
-        tf = self.p.robot.link_transforms(q)
-        pts = self.p.points
-        keep = np.zeros(len(pts), dtype=bool)
-        for i, (lo, hi) in self._boxes.items():
-            local = (pts - tf[i, :3, 3]) @ tf[i, :3, :3]
-            keep |= np.all((local >= lo - margin) & (local <= hi + margin), axis=1)
-        return np.flatnonzero(keep)
+        return self.p.link_sdfs.points_near(q, self.p.points, margin, self.kdtree)
 
     def distances(self, q: np.ndarray, points: np.ndarray):
         return self.p.link_sdfs.distance(q, points)
@@ -151,7 +167,11 @@ class IpccNLP:
     def structure(self, needed: int) -> IpccStructure:
         slots = slot_bucket(needed)
         if slots not in self._structures:
-            self._structures[slots] = IpccStructure(self.p, self.cfg, slots)
+            misses = structure_for.cache_info().misses
+            st = structure_for(self.n, self.d, slots, self.cfg.force_weight,
+                               self.cfg.config_weight)
+            self._structures[slots] = st
+            self._derived_now = st.derive_s if structure_for.cache_info().misses > misses else 0.0
         return self._structures[slots]
 
     @property
@@ -170,8 +190,8 @@ class IpccNLP:
 
     def build(self, index: sip.IndexSet, k: int, x: np.ndarray) -> None:
         m = int(index.counts()[0])
+        self._derived_now = 0.0  # set by structure() if it derives one now
         st = self.structure(max(m, 1))
-        n_built = len(self._structures)
         pts = index.points[0]
         par = np.zeros((st.slots, st.per_slot))
         par[:, 0] = 1.0  # padded slots: far away, no normal
@@ -183,7 +203,8 @@ class IpccNLP:
             # Edge after edge: CasADi's reshape to (3, d) is column-major.
             par[:m, 4 + self.n:4 + self.n + 3 * self.d] = lin["edges"].reshape(m, -1)
             par[:m, 4 + self.n + 3 * self.d:] = lin["lever"]
-        values = np.concatenate([x[: self.n], par.ravel()])
+        values = np.concatenate([x[: self.n], self.p.q_init, self.p.gravity_force,
+                                 [self.p.mu], par.ravel()])
         tau = self.cfg.tau(k)
         used = np.arange(st.slots) < m
         in_use = np.where(st.g_slot >= 0, used[np.maximum(st.g_slot, 0)], True)
@@ -199,7 +220,7 @@ class IpccNLP:
         ubx[self.n:] = blk.ravel()
         self._built = dict(structure=st, params=values, lbg=lbg, ubg=ubg, lbx=lbx, ubx=ubx,
                            tau=tau, index=index.copy(), lin=lin, m=m,
-                           derive_s=st.derive_s if len(self._structures) > n_built else 0.0,
+                           derive_s=self._derived_now,
                            comp_used=in_use[st.comp_rows])
 
     def pack(self, x: np.ndarray, z: list[np.ndarray]) -> np.ndarray:

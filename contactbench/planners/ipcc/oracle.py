@@ -27,10 +27,10 @@ from contactbench.planners.ipcc.problem import IpccConfig, IpccProblem
 class IpccOracle:
     """Adds points to the index set at a configuration (one per link of the robot)."""
 
-    def __init__(self, problem: IpccProblem, cfg: IpccConfig) -> None:
+    def __init__(self, problem: IpccProblem, cfg: IpccConfig,
+                 kdtree: cKDTree | None = None) -> None:
         self.p, self.cfg = problem, cfg
-        self._tree = cKDTree(problem.points) if cfg.oracle == "lso" else None
-        self._links = [i for i, link in enumerate(problem.robot.links) if link.mesh is not None]
+        self._tree = cKDTree(problem.points) if kdtree is None else kdtree
 
     def score(self, q: np.ndarray, ids: np.ndarray, s0: np.ndarray,
               link_of: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -48,10 +48,9 @@ class IpccOracle:
     def __call__(self, q: np.ndarray, index: sip.IndexSet, s0: np.ndarray) -> sip.IndexSet:
         """``index`` with one point per meshed link added (``s0``: the wrench residual)."""
         out = index.copy()
-        dists = self.p.link_sdfs.link_distances(q, self.p.points)  # (L, N)
-        grid_links = list(self.p.link_sdfs.links)
-        for row, link in enumerate(grid_links):
-            y_m = int(np.argmin(dists[row]))
+        nearest, depth = self.p.link_sdfs.nearest_per_link(q, self.p.points, self._tree)
+        for row, link in enumerate(self.p.link_sdfs.links):
+            y_m = int(nearest[row])
             if self.cfg.oracle == "mvo":
                 pick = y_m
             else:
@@ -64,7 +63,7 @@ class IpccOracle:
                 s, _ = self.score(q, ids, s0, link_of=link)
                 pick = int(ids[int(np.argmax(s))]) if np.isfinite(s).any() else y_m
             out.add(0, self.p.points[pick], pick, self.cfg.d_min)
-            if pick != y_m and dists[row, y_m] <= self.cfg.g_min:
+            if pick != y_m and depth[row] <= self.cfg.g_min:
                 # Alg. 3.1 l. 22: a point deeper than g_min joins at once.
                 out.add(0, self.p.points[y_m], y_m, self.cfg.d_min)
         return out

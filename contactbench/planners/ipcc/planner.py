@@ -6,6 +6,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from contactbench.planners import sip
 from contactbench.planners.ipcc.check import check_grasp
@@ -32,8 +33,9 @@ def plan(problem: IpccProblem, cfg: IpccConfig | None = None,
     """
     cfg = cfg or IpccConfig()
     t0 = time.perf_counter()
-    nlp = IpccNLP(problem, cfg)
-    oracle = IpccOracle(problem, cfg)
+    kdtree = cKDTree(problem.points)  # one tree for the oracle and every penetration query
+    nlp = IpccNLP(problem, cfg, kdtree)
+    oracle = IpccOracle(problem, cfg, kdtree)
 
     def run_oracle(poses: np.ndarray, index: sip.IndexSet) -> sip.IndexSet:
         return oracle(poses[0], index, nlp.residual_wrench())

@@ -155,7 +155,7 @@ def test_limits_and_clip(hand, gripper):
     np.testing.assert_array_equal(hand.q_lower[6:], [0.0, 0.0])
     np.testing.assert_array_equal(hand.q_upper[6:], [0.04, 0.04])
     j = gripper.coordinate_index("finger_2_joint_1")
-    assert (gripper.q_lower[j], gripper.q_upper[j]) == (0.0495, 1.2218)
+    assert (gripper.q_lower[j], gripper.q_upper[j]) == (-0.25, 1.2218)
     q = gripper.neutral()
     assert gripper.within_limits(q)
     q[j] = 2.0  # outside its limits: allowed, and clip brings it back

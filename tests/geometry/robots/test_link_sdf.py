@@ -132,3 +132,42 @@ def test_bad_input(boxes):
         LinkSDFs(KinematicTree((Link("a"),), (), name="bare"), RES, cache=False)
     with pytest.raises(ValueError, match="KinematicTree"):
         LinkSDFs("panda", RES, cache=False)
+
+
+@pytest.fixture(scope="module")
+def gripper_and_cloud():
+    tree = three_finger_gripper()
+    sdfs = LinkSDFs(tree, 3e-3, cache=False)
+    q = tree.neutral()
+    q[:6] = [0.01, 0.02, 0.03, 0.2, 0.1, -0.3]
+    rng = np.random.default_rng(0)
+    # Points from inside the palm out to 0.4 m, so some links are near, some far.
+    cloud = rng.uniform(-0.2, 0.2, (20000, 3)) + q[:3]
+    return sdfs, q, cloud
+
+
+def test_nearest_per_link_is_the_brute_force_argmin(gripper_and_cloud):
+    sdfs, q, cloud = gripper_and_cloud
+    full = sdfs.link_distances(q, cloud)
+    ids, vals = sdfs.nearest_per_link(q, cloud)
+    np.testing.assert_array_equal(ids, full.argmin(axis=1))
+    np.testing.assert_array_equal(vals, full.min(axis=1))
+    # Far from every link (the ball then holds most of the cloud): still exact.
+    far = cloud + np.array([0.6, 0.0, 0.0])
+    ids, _ = sdfs.nearest_per_link(q, far)
+    np.testing.assert_array_equal(ids, sdfs.link_distances(q, far).argmin(axis=1))
+
+
+def test_points_near_holds_every_penetrating_point(gripper_and_cloud):
+    sdfs, q, cloud = gripper_and_cloud
+    near = sdfs.points_near(q, cloud, 1e-3)
+    inside = np.flatnonzero(sdfs.distance(q, cloud).distance < 0)
+    assert len(inside) > 100 and set(inside) <= set(near.tolist())
+    # And exactly the points in some link's box grown by the margin.
+    t = sdfs.tree.link_transforms(q)
+    box = np.zeros(len(cloud), dtype=bool)
+    for i in sdfs.links:
+        lo, hi = sdfs.tree.links[i].mesh.bounds
+        local = (cloud - t[i, :3, 3]) @ t[i, :3, :3]
+        box |= np.all((local >= lo - 1e-3) & (local <= hi + 1e-3), axis=1)
+    np.testing.assert_array_equal(near, np.flatnonzero(box))

@@ -14,7 +14,7 @@ def test_layout():
     assert (g.dof, g.n_links, len(g.joint_names)) == (18, 13, 12)
     assert g.joint_names[:4] == ["palm_finger_1_joint", "finger_1_joint_1", "finger_1_joint_2",
                                  "finger_1_joint_3"]
-    np.testing.assert_allclose(g.links[0].mesh.extents, [0.09, 0.09, 0.05])
+    np.testing.assert_allclose(g.links[0].mesh.extents, [0.12, 0.12, 0.05])
     assert all(lk.mesh.is_watertight and lk.mesh.volume > 0 for lk in g.links)
     for f in FINGERS:
         lo = [g.q_lower[g.coordinate_index(f"{f}_joint_{k}")] for k in (1, 2, 3)]
@@ -57,4 +57,4 @@ def test_params():
     with pytest.raises(ValueError, match="knuckle_height"):
         ThreeFingerParams(knuckle_height=0.005)
     with pytest.raises(ValueError, match="fit on the palm"):
-        ThreeFingerParams(finger_offset=0.04)
+        ThreeFingerParams(finger_offset=0.055)
