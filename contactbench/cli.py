@@ -420,6 +420,77 @@ def reproduce_stocs_oracles(
     _stocs_exit(rows, interrupted)
 
 
+@reproduce_app.command("ipcc")
+def reproduce_ipcc(
+    oracles: Annotated[str, typer.Option(help="Comma-separated: lso, mvo.")] = "lso,mvo",
+    distances: Annotated[str, typer.Option(
+        help="Palm-to-centre distances of the sweep, m, comma-separated.")]
+    = "0.06,0.08,0.10,0.12",
+    angle_step: Annotated[float, typer.Option(help="Angle step of the sweep, degrees.")] = 15.0,
+    time_limit: _TimeLimit = 120.0,
+    json_path: _JsonOut = None,
+    plot: _PlotDir = None,
+) -> None:
+    """Thesis Table 3.2 / Fig. 3.4: IPCC's sphere sweep with LSO and MVO, beside the thesis.
+
+    With --json, the file is rewritten after every start, and a run started
+    again on the same file runs only the starts it lacks (same settings
+    only: another run's file is refused, never overwritten).
+    """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from contactbench.reproduce import ipcc
+
+    try:
+        grid = ipcc.sweep_grid(tuple(float(d) for d in distances.split(",") if d.strip()),
+                               angle_step)
+    except ValueError as exc:
+        fail(f"--distances / --angle-step: {exc}")
+    names = [o.strip() for o in oracles.split(",") if o.strip()]
+    if not names or any(o not in ipcc.ORACLES for o in names):
+        fail(f"--oracles must be a comma-separated subset of {', '.join(ipcc.ORACLES)}; "
+             f"got {oracles!r}")
+    with console.status("building the gripper's link SDFs and the sphere's cloud"):
+        scene = ipcc.sphere_scene()
+    expected = ipcc.settings(scene, time_limit)
+    try:
+        done = ipcc.resume_rows(json_path, expected)
+    except ValueError as exc:
+        fail(str(exc))
+
+    def payload(rows: list[dict]) -> dict:
+        return {"table_3_2": ipcc.summarise(rows),
+                "sweep": {"settings": expected, "rows": rows}}
+
+    cols = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TimeElapsedColumn())
+    rows: list[dict] = []
+    with Progress(*cols, console=console, transient=True) as progress:
+        bar = progress.add_task("IPCC sweep", total=len(grid) * len(names))
+
+        def on_row(row: dict, so_far: list[dict]) -> None:
+            progress.update(bar, completed=len(so_far), description=(
+                f"{row['oracle']} {row['distance_m']:.2f} m {row['angle_deg']:.0f} deg: "
+                f"{row['status']}"))
+            write_json(console, json_path, payload(so_far), quiet=True)
+
+        try:
+            rows = ipcc.run_sweep(scene, grid, names, time_limit, done, on_row)
+        except KeyboardInterrupt:
+            console.print("interrupted: the starts done so far are in --json; run again "
+                          "to resume")
+            raise typer.Exit(130) from None
+    console.print(ipcc.table_3_2(ipcc.summarise(rows),
+                                 f"IPCC sphere sweep, thesis Table 3.2: ours (thesis); "
+                                 f"{len(grid)} starts, {len(scene.points):,} points, "
+                                 f"{scene.tree.dof} DoF; figures over the successes"))
+    write_json(console, json_path, payload(rows))
+    if plot is not None:
+        from contactbench.reproduce.ipcc.plot import plot_sweep
+
+        console.print(f"wrote {plot_sweep(rows, plot / 'ipcc_sweep.png')}")
+
+
 @reproduce_app.command("pcip")
 def reproduce_pcip(
     budget: Annotated[str, typer.Option(help="cpu-small or full (smoke: a quick check).")]

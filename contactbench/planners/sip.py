@@ -515,6 +515,7 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
     z = problem.zero_forces(index)
     history: list[IterationRecord] = []
     w = None
+    last_signature: bytes | None = None
     for k in range(cfg.max_outer):
         left = cfg.time_limit - (time.perf_counter() - t0)
         if left <= 0:
@@ -563,7 +564,8 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
         w = problem.interpolate(w_k, sol.w, ls.alpha)
         x, z = problem.unpack(w)
         step_norm = float(ls.alpha * problem.step_norm(w_k, sol.w))
-        fails = convergence_failures(problem.convergence(w, step_norm), cfg.tolerances)
+        terms = problem.convergence(w, step_norm)
+        fails = convergence_failures(terms, cfg.tolerances)
         if accept is not None and (not fails or all(f.startswith("step") for f in fails)):
             fails += [f"check: {f}" for f in accept(w)]
         if not ls.accepted:
@@ -585,6 +587,24 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
             progress(rec)
         if not fails:
             return ExchangeOutcome(PlanStatus.SUCCESS, w, index, history, "converged")
+        signature = None
+        if not ls.accepted and sol.iterations < cfg.inner_cap(k):
+            # What this rejected solve saw: if the next sees the same, it is the
+            # same deterministic solve again (neither hit its cap).
+            signature = b"".join([w_k.tobytes(), *(i.tobytes() for i in index.ids),
+                                  np.float64(terms.relaxation).tobytes()])
+        repeat = signature is not None and signature == last_signature
+        last_signature = signature
+        if repeat:
+            # Same index set, iterate, forces and relaxation as the iteration before,
+            # step rejected again, the solve finished below its cap: every later
+            # iteration would repeat it exactly, so stop now.
+            status = PlanStatus.INFEASIBLE if sol.infeasible else PlanStatus.NOT_CONVERGED
+            return ExchangeOutcome(status, w, index, history,
+                                   f"stalled at outer iteration {k}: it repeated iteration "
+                                   f"{k - 1} exactly (same index set, iterate and relaxation; "
+                                   f"inner solve {sol.message}, step rejected): "
+                                   + "; ".join(fails))
         only_step = all(f.startswith("step" if ls.accepted else "line search") for f in fails)
         if cfg.stable_index_stop and added == 0 and sol.success and only_step:
             # Conditions 2-4 hold on the full geometry and the oracle found

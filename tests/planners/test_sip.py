@@ -229,11 +229,25 @@ def test_stable_index_stop_after_a_rejected_step_keeps_the_iterate():
                             sip.ExchangeConfig(max_outer=4))
     assert rejected.status is sip.PlanStatus.SUCCESS and len(rejected.history) == 1
     assert np.array_equal(rejected.w, np.zeros(1)) and "raised the merit" in rejected.message
-    # A failed inner solve whose step is rejected is no reason to stop.
+    # A failed inner solve whose step is rejected is no reason to stop as solved;
+    # the second identical iteration (same index set, iterate and relaxation, the
+    # solve below its cap) is a stall: every later one would repeat it.
     failed = sip.exchange(_FakeProblem(step=1.0, uphill=True, success=False), _no_new_points,
                           sip.ExchangeConfig(max_outer=4))
-    assert failed.status is sip.PlanStatus.NOT_CONVERGED and len(failed.history) == 4
+    assert failed.status is sip.PlanStatus.NOT_CONVERGED and len(failed.history) == 2
+    assert failed.message.startswith("stalled at outer iteration 1")
     assert np.array_equal(failed.w, np.zeros(1))
+    # A relaxation still shrinking makes the next problem another one: no stall.
+    shrinking = _FakeProblem(step=1.0, uphill=True, success=False)
+    shrinking.convergence = lambda w, step_norm, p=shrinking: sip.ConvergenceTerms(
+        step_norm=step_norm, n_xz=1, comp_gap=0.0, n_cc=1, balance=0.0, n_steps=2,
+        penetration=0.0, relaxation=1.0 / p.builds)
+    out = sip.exchange(shrinking, _no_new_points, sip.ExchangeConfig(max_outer=4))
+    assert len(out.history) == 4
+    # A solve that hit its cap may go further with the next, larger cap: no stall.
+    capped = sip.exchange(_FakeProblem(step=1.0, uphill=True, success=False), _no_new_points,
+                          sip.ExchangeConfig(max_outer=4, inner_iters=(6, 0, 6)))
+    assert capped.status is sip.PlanStatus.NOT_CONVERGED and len(capped.history) == 4
     accepted = sip.exchange(_FakeProblem(step=1.0), _no_new_points,
                             sip.ExchangeConfig(max_outer=4))
     assert accepted.status is sip.PlanStatus.SUCCESS and len(accepted.history) == 1
