@@ -1,4 +1,4 @@
-"""``contactbench bench``: speed and quality benchmarks (geometry, envs, nominals, STOCS)."""
+"""``contactbench bench``: speed and quality benchmarks (geometry, envs, STOCS, grasps)."""
 
 from __future__ import annotations
 
@@ -309,6 +309,52 @@ def bench_stocs_suite(
     if interrupted:
         console.print("interrupted: the rows of the tasks done so far were kept")
         raise typer.Exit(EXIT_INTERRUPTED)
+
+
+@bench_app.command("grasps")
+def bench_grasps(
+    json_path: Annotated[Path | None, typer.Option(
+        "--json", help="Write {planner: {hold_success_rate, time_mean_s, grasps}} here.")]
+    = None,
+    planners: Annotated[str, typer.Option(
+        help="Comma-separated: ipcc (3-finger), ipcc_panda, sampling (Panda).")]
+    = "ipcc,ipcc_panda,sampling",
+    starts: Annotated[int, typer.Option(min=1, help="Starts (seeds) per object.")] = 4,
+    time_limit: Annotated[float, typer.Option(min=1.0, help="IPCC seconds per start.")]
+    = 60.0,
+) -> None:
+    """Planned grasps in physics: IPCC vs antipodal sampling, held after lift and shakes."""
+    from rich.progress import Progress
+
+    from contactbench import grasp_bench
+
+    names = [p.strip() for p in planners.split(",") if p.strip()]
+    total = len(names) * starts * len(grasp_bench.objects())
+    with Progress(console=console, transient=True) as progress:
+        bar = progress.add_task("grasps", total=total)
+
+        def step(row: dict) -> None:
+            progress.update(bar, advance=1, description=(
+                f"{row['planner']} {row['object']} #{row['start']}: {row['status']}, "
+                f"{'held' if row['held'] else 'not held'}"))
+
+        try:
+            out = grasp_bench.run(names, starts=starts, time_limit=time_limit, progress=step)
+        except ValueError as exc:
+            progress.stop()
+            fail(str(exc))
+    table = Table(title=f"Grasps in physics (pybullet hold test), {starts} starts x "
+                        f"{len(grasp_bench.objects())} objects")
+    for col in ("planner", "trials", "planned", "held", "plan time s (mean)",
+                "(successes)"):
+        table.add_column(col, justify="left" if col == "planner" else "right")
+    for name, r in out.items():
+        ts = r["time_mean_success_s"]
+        table.add_row(name, str(r["trials"]), f"{100 * r['plan_success_rate']:.0f}%",
+                      f"{100 * r['hold_success_rate']:.0f}%", f"{r['time_mean_s']:.2f}",
+                      "-" if ts is None else f"{ts:.2f}")
+    console.print(table)
+    write_json(console, json_path, out)
 
 
 @bench_app.command("train")
