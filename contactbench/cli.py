@@ -442,8 +442,12 @@ def reproduce_ipcc(
     from contactbench.reproduce import ipcc
 
     try:
-        grid = ipcc.sweep_grid(tuple(float(d) for d in distances.split(",") if d.strip()),
-                               angle_step)
+        dists = tuple(float(d) for d in distances.split(",") if d.strip())
+    except ValueError:
+        fail(f"--distances must be comma-separated numbers of metres, e.g. "
+             f"0.06,0.08,0.10,0.12; got {distances!r}")
+    try:
+        grid = ipcc.sweep_grid(dists, angle_step)
     except ValueError as exc:
         fail(f"--distances / --angle-step: {exc}")
     names = [o.strip() for o in oracles.split(",") if o.strip()]

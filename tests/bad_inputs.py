@@ -181,6 +181,15 @@ def _load_mesh(path: str):
     return lambda: load_mesh(path)
 
 
+def _hold_bad_q() -> None:
+    import trimesh
+
+    from contactbench.envs.sim.grasp_hold import hold_test
+    from contactbench.geometry.robots import panda_hand
+
+    hold_test(panda_hand(), np.zeros(3), trimesh.creation.icosphere(2, 0.03), 0.1, 0.7)
+
+
 CASES: tuple[Case, ...] = (
     # -- the envs ------------------------------------------------------------------------
     Case("gym.make", 'split="val"', _python(lambda: _env(split="val")),
@@ -301,6 +310,14 @@ CASES: tuple[Case, ...] = (
          _cli("reproduce", "stocs", "--tasks-file", "tasks.yaml"), "tasks.yaml"),
     Case("contactbench reproduce stocs", "--assets-dir missing-dir",
          _cli("reproduce", "stocs", "--assets-dir", "missing-dir"), "is not a directory"),
+    Case("contactbench reproduce ipcc", "--oracles gso",
+         _cli("reproduce", "ipcc", "--oracles", "gso"), "--oracles must be a comma-separated"),
+    Case("contactbench reproduce ipcc", "--distances 6cm",
+         _cli("reproduce", "ipcc", "--distances", "6cm"), "comma-separated numbers of metres"),
+    Case("contactbench bench grasps", "--planners graspit",
+         _cli("bench", "grasps", "--planners", "graspit"), "planners must be among"),
+    Case("grasp_hold.hold_test", "q of the wrong length",
+         _python(_hold_bad_q), "q must be"),
     Case("contactbench reproduce pcip", "--methods bogus",
          _cli("reproduce", "pcip", "--methods", "bogus"), "methods must come from"),
     Case("contactbench bench geometry", "--assets nosuchthing",

@@ -129,7 +129,7 @@ def test_a_real_start_is_planned_and_checked(scene):
 
 @pytest.mark.parametrize(("args", "message"), [
     (["--oracles", "gso"], "--oracles must be a comma-separated subset of lso, mvo"),
-    (["--distances", "x"], "could not convert"),
+    (["--distances", "x"], "--distances must be comma-separated numbers of metres"),
     (["--angle-step", "400"], "angle step must be in"),
 ])
 def test_bad_options_say_what_to_pass(args, message):
