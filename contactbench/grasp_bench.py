@@ -32,8 +32,7 @@ from contactbench.envs.sim.grasp_hold import hold_test
 from contactbench.geometry import surface_points
 from contactbench.geometry.robots import LinkSDFs, panda_hand, three_finger_gripper
 from contactbench.geometry.robots.kinematics import base_coordinates
-from contactbench.geometry.robots.panda_hand import FINGER_JOINTS, TCP_LINK
-from contactbench.geometry.transforms import rotvec_to_matrix
+from contactbench.geometry.robots.panda_hand import FINGER_TRAVEL_M, hand_down_at
 from contactbench.planners import grasp_sampling
 from contactbench.planners.ipcc import IpccConfig, IpccProblem
 from contactbench.planners.ipcc import plan as ipcc_plan
@@ -70,17 +69,9 @@ def _three_finger_start(tree, obj: GraspObject, k: int) -> np.ndarray:
 
 
 def _panda_start(tree, obj: GraspObject, k: int) -> np.ndarray:
-    """Start k: the hand upside down, open, its grasp target 1 cm below the top, yawed."""
-    q = tree.neutral().copy()
-    for j in FINGER_JOINTS:
-        q[tree.coordinate_index(j)] = 0.04
-    t = np.eye(4)
-    t[:3, :3] = rotvec_to_matrix(np.array([0.0, 0.0, 0.4 * k])) @ rotvec_to_matrix(
-        np.array([np.pi, 0.0, 0.0]))
-    q[:6] = base_coordinates(t)
-    tcp = tree.link_transforms(q)[tree.link_index(TCP_LINK), :3, 3]
-    q[:3] += np.array([0.0, 0.0, obj.mesh.bounds[1, 2] - 0.01]) - tcp
-    return q
+    """Start k: the hand pointing down, open, its grasp target 1 cm below the top, yawed."""
+    return hand_down_at(tree, np.array([0.0, 0.0, obj.mesh.bounds[1, 2] - 0.01]),
+                        FINGER_TRAVEL_M, yaw=0.4 * k)
 
 
 class _Planners:

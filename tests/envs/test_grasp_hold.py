@@ -27,6 +27,7 @@ from contactbench.envs.sim.grasp_hold import (
     squeeze_step,
 )
 from contactbench.geometry.robots import panda_hand, three_finger_gripper
+from contactbench.geometry.robots.panda_hand import hand_down_at
 from contactbench.geometry.transforms import (
     matrix_to_quat,
     pose_to_matrix,
@@ -41,12 +42,7 @@ FINGERS = ["panda_leftfinger", "panda_rightfinger"]  # at the -y and +y poles (h
 
 def _q(tree, finger):
     """Hand upside down, its grasp target at the sphere's centre, both fingers at ``finger``."""
-    q = tree.neutral().copy()
-    q[3:6] = [np.pi, 0.0, 0.0]
-    q[:3] = -tree.link_transforms(q)[tree.link_index("panda_grasptarget"), :3, 3]
-    q[[tree.coordinate_index("panda_finger_joint1"),
-       tree.coordinate_index("panda_finger_joint2")]] = finger
-    return q
+    return hand_down_at(tree, np.zeros(3), finger)
 
 
 def _touch(tree):

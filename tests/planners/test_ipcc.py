@@ -15,6 +15,7 @@ import trimesh
 
 from contactbench.geometry import surface_points
 from contactbench.geometry.robots import LinkSDFs, panda_hand
+from contactbench.geometry.robots.panda_hand import hand_down_at
 from contactbench.planners import sip
 from contactbench.planners.ipcc import (
     GRAVITY,
@@ -39,12 +40,7 @@ def hand():
 
 def _q(tree, finger):
     """Hand upside down, its grasp target at the sphere's centre, both fingers at ``finger``."""
-    q = tree.neutral().copy()
-    q[3:6] = [np.pi, 0.0, 0.0]
-    q[:3] = -tree.link_transforms(q)[tree.link_index("panda_grasptarget"), :3, 3]
-    q[[tree.coordinate_index("panda_finger_joint1"),
-       tree.coordinate_index("panda_finger_joint2")]] = finger
-    return q
+    return hand_down_at(tree, np.zeros(3), finger)
 
 
 def _touch(tree, sdfs):

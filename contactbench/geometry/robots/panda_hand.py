@@ -23,8 +23,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from contactbench.geometry.robots.kinematics import KinematicTree
 from contactbench.geometry.robots.urdf import tree_from_urdf
+from contactbench.geometry.transforms import matrix_to_rotvec, rotvec_to_matrix
 
 PANDA_URDF = "franka_panda/panda.urdf"
 HAND_LINK = "panda_hand"
@@ -60,6 +63,32 @@ def panda_hand() -> KinematicTree:
                           name="panda_hand")
 
 
+def hand_down_at(tree: KinematicTree, target: np.ndarray, finger: float,
+                 yaw: float = 0.0) -> np.ndarray:
+    """(8,) the hand pointing down (-z), its grasp target at ``target``, fingers at ``finger``.
+
+    Parameters
+    ----------
+    tree : KinematicTree
+        :func:`panda_hand`.
+    target : (3,) float64
+        World position of ``panda_grasptarget``, m.
+    finger : float
+        Each finger's travel, m (0 closed, ``FINGER_TRAVEL_M`` open).
+    yaw : float
+        Turn of the hand about world z, rad (0: fingers close along y).
+    """
+    q = tree.neutral().copy()
+    q[3:6] = matrix_to_rotvec(rotvec_to_matrix(np.array([0.0, 0.0, yaw]))
+                              @ rotvec_to_matrix(np.array([np.pi, 0.0, 0.0])))
+    for joint in FINGER_JOINTS:
+        q[tree.coordinate_index(joint)] = finger
+    q[:3] = 0.0
+    q[:3] = np.asarray(target, dtype=np.float64) - tree.link_transforms(q)[
+        tree.link_index(TCP_LINK), :3, 3]
+    return q
+
+
 __all__ = [
     "FINGER_JOINTS",
     "FINGER_LINKS",
@@ -67,6 +96,7 @@ __all__ = [
     "HAND_LINK",
     "PANDA_URDF",
     "TCP_LINK",
+    "hand_down_at",
     "panda_hand",
     "panda_urdf_path",
 ]
