@@ -325,3 +325,26 @@ def test_the_hand_grasps_the_sphere_from_a_close_start(hand, oracle):
     rep = check_grasp(pb, res.trajectory)
     assert rep.passed and rep.n_contacts >= 2
     assert rep.balance_residual < 1e-2 and rep.penetration_sum_m < 1e-3
+
+
+@pytest.mark.parametrize("oracle", ["lso", "gso"])
+def test_the_score_oracles_pick_each_links_best_point(hand, oracle):
+    # Reference: each link's own neighbourhood (the lso_points nearest its MVO
+    # point, or the whole cloud), scored alone, first maximum among its points.
+    tree, sdfs = hand
+    q = _q(tree, _touch(tree, sdfs) + 2e-3)
+    q[:3] += [0.004, -0.003, 0.01]
+    pb = _problem(tree, sdfs, q)
+    cfg = IpccConfig(oracle=oracle, lso_points=300)
+    orc = IpccOracle(pb, cfg)
+    s0 = np.array([0.0, 0.0, -MASS * GRAVITY, 0.01, 0.0, 0.0])
+    out = orc(q, sip.IndexSet(1), s0)
+    nearest, _ = sdfs.nearest_per_link(q, pb.points)
+    want = []
+    for row, link in enumerate(sdfs.links):
+        ids = (orc._tree.query(pb.points[nearest[row]], k=300)[1] if oracle == "lso"
+               else np.arange(len(pb.points)))
+        s, owner = orc.score(q, ids, s0)
+        s = np.where(owner == link, s, -np.inf)
+        want.append(int(ids[int(np.argmax(s))]) if np.isfinite(s).any() else int(nearest[row]))
+    assert out.ids[0].tolist() == list(dict.fromkeys(want))  # no point is 3 mm deep here

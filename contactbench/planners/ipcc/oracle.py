@@ -33,7 +33,7 @@ class IpccOracle:
         self._tree = cKDTree(problem.points) if kdtree is None else kdtree
 
     def score(self, q: np.ndarray, ids: np.ndarray, s0: np.ndarray,
-              link_of: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+              ) -> tuple[np.ndarray, np.ndarray]:
         """(scores, nearest links) of cloud points ``ids`` at q (module docstring)."""
         pts = self.p.points[ids]
         rd = self.p.link_sdfs.distance(q, pts)
@@ -41,27 +41,35 @@ class IpccOracle:
         wrench = np.concatenate([n, np.cross(r, n)], axis=1)
         w1, w2 = self.cfg.score_weights
         s = w1 * -(wrench @ s0) + w2 * np.exp(-rd.distance / self.cfg.g_scale)
-        if link_of is not None:  # a point counts for the link it was drawn for only
-            s = np.where(rd.link == link_of, s, -np.inf)
         return s, rd.link
 
     def __call__(self, q: np.ndarray, index: sip.IndexSet, s0: np.ndarray) -> sip.IndexSet:
         """``index`` with one point per meshed link added (``s0``: the wrench residual)."""
         out = index.copy()
         nearest, depth = self.p.link_sdfs.nearest_per_link(q, self.p.points, self._tree)
-        for row, link in enumerate(self.p.link_sdfs.links):
+        links = self.p.link_sdfs.links
+        if self.cfg.oracle == "lso":
+            k = min(self.cfg.lso_points, len(self.p.points))
+            hoods = [np.atleast_1d(self._tree.query(self.p.points[int(y)], k=k)[1])
+                     for y in nearest]
+        elif self.cfg.oracle == "gso":
+            hoods = [np.arange(len(self.p.points))] * len(links)
+        if self.cfg.oracle != "mvo":
+            # Every neighbourhood scored in one query: a point's score does not
+            # depend on the others, so each link sees the values (and the order,
+            # hence argmax's ties) its own query would give.
+            union, inverse = np.unique(np.concatenate(hoods), return_inverse=True)
+            scores, nearest_link = self.score(q, union, s0)
+            bounds = np.cumsum([0, *(len(h) for h in hoods)])
+        for row, link in enumerate(links):
             y_m = int(nearest[row])
-            if self.cfg.oracle == "mvo":
-                pick = y_m
-            else:
-                if self.cfg.oracle == "lso":
-                    k = min(self.cfg.lso_points, len(self.p.points))
-                    _, ids = self._tree.query(self.p.points[y_m], k=k)
-                    ids = np.atleast_1d(ids)
-                else:
-                    ids = np.arange(len(self.p.points))
-                s, _ = self.score(q, ids, s0, link_of=link)
-                pick = int(ids[int(np.argmax(s))]) if np.isfinite(s).any() else y_m
+            pick = y_m
+            if self.cfg.oracle != "mvo":
+                at = inverse[bounds[row]:bounds[row + 1]]
+                # A point counts for the link it was drawn for only.
+                s = np.where(nearest_link[at] == link, scores[at], -np.inf)
+                if np.isfinite(s).any():
+                    pick = int(hoods[row][int(np.argmax(s))])
             out.add(0, self.p.points[pick], pick, self.cfg.d_min)
             if pick != y_m and depth[row] <= self.cfg.g_min:
                 # Alg. 3.1 l. 22: a point deeper than g_min joins at once.
