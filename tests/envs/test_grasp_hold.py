@@ -115,7 +115,7 @@ def test_fingers_open_off_the_sphere_drop_it(panda, sphere):
     res = hold_test(tree, _q(tree, touch + 5e-3), sphere, MASS, MU)
     assert not res.held
     assert res.failed_phase == "squeeze"
-    assert res.reason.startswith("dropped during squeeze"), res.reason
+    assert res.reason.endswith("during squeeze")  # it rolls out or falls, res.reason
     assert res.initial_penetration_m == 0.0
 
 
@@ -224,3 +224,17 @@ def test_bad_settings_and_poses_are_refused():
         hold_test(panda_hand(), np.zeros(8), trimesh.creation.box(), 1.0, 0.5, cfg={})
     with pytest.raises(ValueError, match="reference must be a finite"):
         judge_track(np.zeros(6), np.zeros((1, 7)), 0.05, 15.0)
+
+
+def test_the_open_three_finger_hand_drops_the_sweep_sphere():
+    # The sweep's start from above (0.12 m, 90 deg): open fingers round a 1 kg
+    # sphere they do not hold. A hold test that passed this would pass anything.
+    from contactbench.geometry.assets.grasp import make_grasp_sphere
+    from contactbench.reproduce.ipcc import sphere_start
+
+    tree = three_finger_gripper()
+    ball = make_grasp_sphere()
+    ball.apply_translation(-ball.bounds.mean(axis=0))
+    res = hold_test(tree, sphere_start(tree, 0.12, 90.0), ball, 1.0, 0.7)
+    assert not res.held and res.failed_phase == "squeeze"
+    assert res.reason.endswith("during squeeze")  # it rolls out or falls
