@@ -63,8 +63,11 @@ def _row(oracle, d, a, status, t, pen=1e-4, gap=1e-3, bal=1e-12):
 def test_the_summary_is_over_the_successes_beside_the_thesis():
     rows = [_row("lso", 0.06, 0.0, "SUCCESS", 2.0), _row("lso", 0.06, 15.0, "SUCCESS", 4.0),
             _row("lso", 0.08, 0.0, "NOT_CONVERGED", 60.0),
-            _row("mvo", 0.06, 0.0, "TIMEOUT", 60.0)]
+            _row("mvo", 0.06, 0.0, "TIMEOUT", 60.0, gap=0.0101)]
     lso, mvo = ipcc.summarise(rows)
+    # The thesis' rule alone passes the not-converged grasp (its figures are in
+    # bounds), and fails a gap just above 1e-2.
+    assert lso["thesis_rule_rate"] == 1.0 and mvo["thesis_rule_rate"] == 0.0
     assert (lso["trials"], lso["successes"], lso["success_rate"]) == (3, 2, 2 / 3)
     assert (lso["time_mean_s"], lso["time_std_s"], lso["time_median_s"]) == (3.0, 1.0, 3.0)
     assert lso["time_all_mean_s"] == pytest.approx(22.0)

@@ -20,6 +20,7 @@ import numpy as np
 
 from contactbench.planners import sip
 from contactbench.planners.ipcc import IpccConfig, IpccProblem, plan
+from contactbench.planners.ipcc.problem import IpccCheckTolerances
 from contactbench.reproduce.ipcc.cases import THESIS_TABLE_3_2, GraspScene, sphere_start
 
 ORACLES = ("lso", "mvo")
@@ -130,12 +131,26 @@ def _stats(values: list[float]) -> dict[str, float | None]:
     return {"mean": float(v.mean()), "std": float(v.std()), "median": float(np.median(v))}
 
 
+def _thesis_rule(row: dict[str, Any]) -> bool:
+    """The final grasp passes the thesis' rule alone (L645): penetration, gap, balance.
+
+    SUCCESS asks more: the friction cone about the true normals and the
+    joint limits (the checker), and the loop's step condition.
+    """
+    tol = IpccCheckTolerances()
+    figs = (row.get("penetration_sum_m"), row.get("comp_gap"), row.get("balance_residual"))
+    return all(v is not None for v in figs) and figs[0] < tol.penetration_sum_m \
+        and figs[1] < tol.comp_gap and figs[2] < tol.balance
+
+
 def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """Table 3.2: per oracle, trials, success rate and the figures' mean / std / median.
 
     The figures are over the successful starts (a failed start's time is
     its time limit or its give-up, not a solve time); ``time_all_*`` is over
-    every start. Each row carries the thesis' values as ``thesis_*``.
+    every start. Each row carries the thesis' values as ``thesis_*``, and
+    ``thesis_rule_rate``: the fraction of starts whose final grasp passes the
+    thesis' three tests alone (:func:`_thesis_rule`).
     """
     out = []
     for oracle in ORACLES:
@@ -146,7 +161,8 @@ def summarise(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
         th = THESIS_TABLE_3_2[oracle]
         row: dict[str, Any] = {"oracle": oracle, "trials": len(mine), "successes": len(ok),
                                "success_rate": len(ok) / len(mine),
-                               "thesis_success_rate": th.success_rate}
+                               "thesis_success_rate": th.success_rate,
+                               "thesis_rule_rate": sum(map(_thesis_rule, mine)) / len(mine)}
         for name, field, thesis in (("time", "time_s", th.time_s),
                                     ("penetration", "penetration_sum_m", th.penetration_m),
                                     ("comp_gap", "comp_gap", th.comp_gap),

@@ -17,7 +17,8 @@ def _f(v: float | None, fmt: str) -> str:
 def table_3_2(summary: Sequence[dict[str, Any]], title: str) -> Table:
     """One row per oracle and statistic, each cell ``ours (thesis)``."""
     t = Table(title=title)
-    for col in ("oracle", "", "time s", "pen m", "comp gap N m", "bal res", "success"):
+    for col in ("oracle", "", "time s", "pen m", "comp gap N m", "bal res", "success",
+                "thesis' rule"):
         t.add_column(col, justify="left" if col in ("oracle", "") else "right")
     for row in summary:
         for i, stat in enumerate(("mean", "std", "median")):
@@ -27,5 +28,6 @@ def table_3_2(summary: Sequence[dict[str, Any]], title: str) -> Table:
                              f"({row[f'thesis_{name}_{stat}']:.1e})")
             success = (f"{row['successes']}/{row['trials']} = {100 * row['success_rate']:.2f}% "
                        f"({100 * row['thesis_success_rate']:.2f}%)") if i == 0 else ""
-            t.add_row(row["oracle"].upper() if i == 0 else "", stat, *cells, success)
+            rule = f"{100 * row['thesis_rule_rate']:.2f}%" if i == 0 else ""
+            t.add_row(row["oracle"].upper() if i == 0 else "", stat, *cells, success, rule)
     return t
