@@ -24,7 +24,7 @@ def plot_sweep(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
     oracles = [o for o in ("lso", "mvo") if any(r["oracle"] == o for r in rows)]
     if not oracles:
         raise ValueError("no sweep rows to plot; run the sweep first")
-    fig = Figure(figsize=(5.0 * len(oracles), 5.0))
+    fig = Figure(figsize=(5.5 * len(oracles), 6.0))
     FigureCanvasAgg(fig)
     for i, oracle in enumerate(oracles):
         ax = fig.add_subplot(1, len(oracles), i + 1, projection="polar")
@@ -37,9 +37,11 @@ def plot_sweep(rows: Sequence[dict[str, Any]], path: str | Path) -> Path:
         ax.set_rmin(0.0)
         ax.set_rmax(float(rad.max()) + 1.0)
         ax.set_title(f"{oracle.upper()}: {ok.sum()} / {len(ok)} "
-                     f"({100.0 * ok.mean():.1f}%)")
+                     f"({100.0 * ok.mean():.1f}%)", pad=18)
         ax.legend(loc="lower right", fontsize="small")
-    fig.suptitle("IPCC sphere sweep (thesis Fig. 3.4): start angle, palm-to-centre cm")
+    fig.suptitle("IPCC sphere sweep (thesis Fig. 3.4)\nangle: start angle; radius: "
+                 "palm-to-centre distance, cm", fontsize="medium")
+    fig.subplots_adjust(top=0.8)
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
