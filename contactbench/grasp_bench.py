@@ -33,11 +33,11 @@ from contactbench.geometry import surface_points
 from contactbench.geometry.robots import LinkSDFs, panda_hand, three_finger_gripper
 from contactbench.geometry.robots.kinematics import base_coordinates
 from contactbench.geometry.robots.panda_hand import FINGER_TRAVEL_M, hand_down_at
+from contactbench.geometry.robots.three_finger import open_hand, palm_facing
 from contactbench.planners import grasp_sampling
 from contactbench.planners.ipcc import IpccConfig, IpccProblem
 from contactbench.planners.ipcc import plan as ipcc_plan
 from contactbench.planners.result import PlanResult
-from contactbench.reproduce.ipcc.cases import open_hand, palm_facing
 
 PLANNERS = ("ipcc", "ipcc_panda", "sampling")
 #: Object mass (DexGraspBench's 0.1 kg) and friction (IPCC's 0.7).

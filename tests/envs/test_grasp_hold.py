@@ -115,7 +115,7 @@ def test_fingers_open_off_the_sphere_drop_it(panda, sphere):
     res = hold_test(tree, _q(tree, touch + 5e-3), sphere, MASS, MU)
     assert not res.held
     assert res.failed_phase == "squeeze"
-    assert res.reason.endswith("during squeeze")  # it rolls out or falls, res.reason
+    assert res.reason.startswith("dropped during squeeze"), res.reason
     assert res.initial_penetration_m == 0.0
 
 

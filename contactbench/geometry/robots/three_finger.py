@@ -185,6 +185,34 @@ def three_finger_gripper(params: ThreeFingerParams | None = None) -> KinematicTr
     return KinematicTree(tuple(links), tuple(joints), floating_base=True, name="three_finger")
 
 
+def open_hand(tree: KinematicTree) -> np.ndarray:
+    """(dof,) the hand open: proximal joints at their lower limit, the others at 0."""
+    q = np.zeros(tree.dof)
+    for name in tree.joint_names:
+        i = tree.coordinate_index(name)
+        q[i] = tree.q_lower[i] if name.endswith("joint_1") else np.clip(0.0, tree.q_lower[i],
+                                                                        tree.q_upper[i])
+    return q
+
+
+def palm_facing(distance: float, angle_deg: float,
+                palm_thickness: float = ThreeFingerParams().palm_size[2]) -> np.ndarray:
+    """(4, 4) palm pose facing the origin from ``angle_deg`` in the x-z plane.
+
+    The palm's centre at u = (cos a, 0, sin a) times (``distance`` + half the
+    palm's thickness), its normal -u (so its face is ``distance`` from the
+    origin), its x axis (the middle finger's side) (-sin a, 0, cos a): at 0
+    deg the hand approaches from +x with the middle finger on top.
+    """
+    a = np.deg2rad(angle_deg)
+    u = np.array([np.cos(a), 0.0, np.sin(a)])
+    z, x = -u, np.array([-np.sin(a), 0.0, np.cos(a)])
+    t = np.eye(4)
+    t[:3, :3] = np.column_stack([x, np.cross(z, x), z])
+    t[:3, 3] = u * (distance + 0.5 * palm_thickness)
+    return t
+
+
 def fingertip_points(params: ThreeFingerParams | None = None) -> dict[str, np.ndarray]:
     """Per finger, the tip of its distal capsule (3,) in its ``link_3`` frame."""
     p = ThreeFingerParams() if params is None else params
@@ -222,6 +250,8 @@ __all__ = [
     "PALM_LIMITS",
     "ThreeFingerParams",
     "fingertip_points",
+    "open_hand",
+    "palm_facing",
     "three_finger_gripper",
     "to_urdf",
 ]

@@ -29,7 +29,7 @@ from contactbench.geometry.assets.grasp import GRASP_SPHERE_RADIUS_M, make_grasp
 from contactbench.geometry.robots import KinematicTree, LinkSDFs, three_finger_gripper
 from contactbench.geometry.robots.kinematics import base_coordinates
 from contactbench.geometry.robots.link_sdf import DEFAULT_RESOLUTION_M
-from contactbench.geometry.robots.three_finger import ThreeFingerParams
+from contactbench.geometry.robots.three_finger import open_hand, palm_facing
 
 #: The object's mass in the balance (SIPCC_ICRA2021's default), kg.
 SPHERE_MASS_KG = 1.0
@@ -77,28 +77,6 @@ def sphere_scene(resolution: float = CLOUD_RESOLUTION_M,
     cloud = surface_points(mesh, resolution, seed=0).points
     return GraspScene("sphere", tree, LinkSDFs(tree, sdf_resolution), cloud, SPHERE_MASS_KG,
                       np.zeros(3), MU)
-
-
-def open_hand(tree: KinematicTree) -> np.ndarray:
-    """(dof,) the hand open: proximal joints at their lower limit, the others at 0."""
-    q = np.zeros(tree.dof)
-    for name in tree.joint_names:
-        i = tree.coordinate_index(name)
-        q[i] = tree.q_lower[i] if name.endswith("joint_1") else np.clip(0.0, tree.q_lower[i],
-                                                                        tree.q_upper[i])
-    return q
-
-
-def palm_facing(distance: float, angle_deg: float,
-                palm_thickness: float = ThreeFingerParams().palm_size[2]) -> np.ndarray:
-    """(4, 4) palm pose of a sweep start (module docstring), the sphere at the origin."""
-    a = np.deg2rad(angle_deg)
-    u = np.array([np.cos(a), 0.0, np.sin(a)])
-    z, x = -u, np.array([-np.sin(a), 0.0, np.cos(a)])
-    t = np.eye(4)
-    t[:3, :3] = np.column_stack([x, np.cross(z, x), z])
-    t[:3, 3] = u * (distance + 0.5 * palm_thickness)
-    return t
 
 
 def sphere_start(tree: KinematicTree, distance: float, angle_deg: float) -> np.ndarray:
