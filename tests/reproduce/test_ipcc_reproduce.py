@@ -31,7 +31,7 @@ def test_the_grid_is_the_thesis_text_and_checks_its_input():
     assert len(grid) == 96 and grid[0] == (0.06, 0.0) and grid[-1] == (0.12, 345.0)
     assert len(ipcc.sweep_grid((0.1,), 7.5)) == 48
     with pytest.raises(ValueError, match="palm-to-centre distances in metres"):
-        ipcc.sweep_grid((6.0e-3 * -1,))
+        ipcc.sweep_grid((-0.06,))
     with pytest.raises(ValueError, match=r"angle step must be in \(0, 360\]"):
         ipcc.sweep_grid(angle_step_deg=0.0)
 

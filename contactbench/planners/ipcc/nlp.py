@@ -286,11 +286,9 @@ class IpccNLP:
     def step_norm(self, w0: np.ndarray, w1: np.ndarray) -> float:
         """||[dq, df]|| on the physical forces (edge splits are not unique).
 
-        Alg. 3.1 l. 33 tests alpha ||dx|| alone; with IPOPT the configuration
-        of a close start still moves 1-3 cm per outer iteration after 100
-        (the sphere sweep, 0.06 m starts), so the test with the forces and
-        section 4.3.2's scale (1e-4 per variable) is kept, as for STOCS; the
-        checker, not this test, decides what a grasp is.
+        Alg. 3.1 l. 33 tests alpha ||dx|| alone, with no epsilon_x given; the
+        test with the forces and section 4.3.2's scale (1e-4 per variable) is
+        kept, as for STOCS. The checker, not this test, decides what a grasp is.
         """
         df = self.world_forces(w1) - self.world_forces(w0)
         return float(np.sqrt(np.sum((w1[: self.n] - w0[: self.n]) ** 2) + np.sum(df * df)))

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contactbench.geometry import surface_points
-from contactbench.geometry.assets.grasp import GRASP_SPHERE_RADIUS_M, make_grasp_sphere
+from contactbench.geometry.assets.grasp import make_grasp_sphere
 from contactbench.geometry.robots import KinematicTree, LinkSDFs, three_finger_gripper
 from contactbench.geometry.robots.kinematics import base_coordinates
 from contactbench.geometry.robots.link_sdf import DEFAULT_RESOLUTION_M
@@ -89,8 +89,7 @@ def sphere_start(tree: KinematicTree, distance: float, angle_deg: float) -> np.n
 def sweep_grid(distances: tuple[float, ...] = DISTANCES_M,
                angle_step_deg: float = ANGLE_STEP_DEG) -> list[tuple[float, float]]:
     """(distance m, angle deg) of every start, distance-major."""
-    if not distances or not all(np.isfinite(d) and d > GRASP_SPHERE_RADIUS_M * 0.5
-                                for d in distances):
+    if not distances or not all(np.isfinite(d) and d > 0 for d in distances):
         raise ValueError(f"distances must be palm-to-centre distances in metres (the "
                          f"thesis: 0.06-0.12); got {distances!r}")
     if not (np.isfinite(angle_step_deg) and 0 < angle_step_deg <= 360):
