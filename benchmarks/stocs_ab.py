@@ -20,7 +20,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from _ab import worktree
 
 # Runs inside the checked-out commit: one task, one JSON line.
 _CHILD = """
@@ -34,16 +34,6 @@ print(json.dumps({k: row.get(k) for k in ("task", "status", "outer_iters", "time
 """
 
 
-def _worktree(rev: str) -> tuple[Path, str]:
-    sha = subprocess.run(["git", "rev-parse", rev], cwd=ROOT, check=True, capture_output=True,
-                         text=True).stdout.strip()
-    path = ROOT / "build" / "stocs_ab" / sha[:12]
-    if not path.exists():
-        subprocess.run(["git", "worktree", "add", "-q", "--detach", str(path), sha], cwd=ROOT,
-                       check=True)
-    return path, sha
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--base", required=True, help="the reference commit")
@@ -53,7 +43,8 @@ def main() -> None:
     ap.add_argument("--time-limit", type=float, default=300.0)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
-    trees = {"base": _worktree(args.base), "head": _worktree(args.head)}
+    trees = {tag: worktree(rev, "stocs_ab") for tag, rev in (("base", args.base),
+                                                            ("head", args.head))}
     assets = str(Path(args.assets_dir).resolve()) if args.assets_dir else ""
     rows = []
     for i, name in enumerate(args.tasks.split(",")):

@@ -72,14 +72,40 @@ class PointNet(nn.Module):
         -------
         (..., out_dim)
         """
-        feats = self.pointwise(points)
         if mask is None:
-            pooled = feats.max(dim=-2).values
-        else:
-            keep = mask.unsqueeze(-1) > 0.5
-            pooled = torch.where(keep, feats, torch.full_like(feats, -torch.inf)).max(dim=-2).values
-            pooled = torch.where(keep.any(dim=-2), pooled, torch.zeros_like(pooled))
+            return self.head(self.pointwise(points).max(dim=-2).values)
+        points, keep = compact(points, mask > 0.5)
+        feats = self.pointwise(points)
+        keep = keep.unsqueeze(-1)
+        pooled = torch.where(keep, feats, torch.full_like(feats, -torch.inf)).max(dim=-2).values
+        pooled = torch.where(keep.any(dim=-2), pooled, torch.zeros_like(pooled))
         return self.head(pooled)
+
+
+def compact(points: torch.Tensor, keep: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The real points of each cloud first, cut to the batch's largest real count.
+
+    A masked max-pool ignores padding, so the cut changes no code and no
+    gradient, but the per-point MLP runs on that many rows instead of all:
+    the envs pad 4-6 nominal contacts to 64 rows, and encoding the padding
+    was most of the contact encoder's work in the PPO update.
+
+    Parameters
+    ----------
+    points : (..., N, D)
+    keep : (..., N) bool
+
+    Returns
+    -------
+    points : (..., n, D), n = max(1, the largest count of real points)
+    keep : (..., n) bool
+    """
+    n = max(1, int(keep.sum(dim=-1).max())) if keep.numel() else 1
+    if n >= keep.shape[-1]:
+        return points, keep
+    order = torch.argsort((~keep).to(torch.uint8), dim=-1, stable=True)[..., :n]
+    points = torch.gather(points, -2, order.unsqueeze(-1).expand(*order.shape, points.shape[-1]))
+    return points, torch.gather(keep, -1, order)
 
 
 # Point-cloud observation keys and the mask that goes with each.
@@ -136,4 +162,4 @@ class PCIPActor(RNNModel):
             self.flat_normalizer.update(self._flat(obs).reshape(-1, self.flat_dim))
 
 
-__all__ = ["CLOUD_KEYS", "PCIPActor", "PointNet", "PointNetConfig"]
+__all__ = ["CLOUD_KEYS", "PCIPActor", "PointNet", "PointNetConfig", "compact"]
