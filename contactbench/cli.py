@@ -498,9 +498,11 @@ def reproduce_pcip(
                  None: "not run"}[f["holds"]]
         checks.add_row(f["env"], f["claim"], holds)
     console.print(checks)
-    paths = pcip.plot(agg, out)
+    curves = pcip.learning_curves(out, budget, envs=env_list, methods=method_list,
+                                  seeds=seed_list)
+    paths = pcip.plot(agg, out) + pcip.plot_curves(curves, out)
     write_json(console, out / "pcip.json", {"budget": budget, "rows": rows, "aggregate": agg,
-                                    "findings": pcip.findings(agg)})
+                                    "findings": pcip.findings(agg), "curves": curves})
     for p in paths:
         console.print(f"wrote {p}")
 

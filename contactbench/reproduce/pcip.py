@@ -21,7 +21,8 @@ skips what exists, so an interrupted reproduction resumes.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
+import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,7 @@ from contactbench.paths import atomic_write_text
 from contactbench.policies import OpenLoopPolicy, load_policy
 from contactbench.policies.config import make_config
 from contactbench.policies.methods import METHODS
-from contactbench.policies.runner import Trainer
+from contactbench.policies.runner import Trainer, read_curve
 from contactbench.stats import interval_estimates, iqm_per_task
 
 # Every shipped family whose spec says it is in the PCIP figures.
@@ -100,16 +101,21 @@ def run(budget: str, out: Path, *, envs: Sequence[str] = ENVS,
     return rows
 
 
+def run_dir(out: Path, env_id: str, method: str, budget: str, seed: int) -> Path:
+    """Where ``run`` trains (and resumes) one method, budget and seed."""
+    return out / "runs" / env_id.split("/")[-1] / f"{method}-{budget}-s{seed}"
+
+
 def _policy(env_id, method, budget, seed, out, kw, progress):
     if method == "open-loop":
         return OpenLoopPolicy()
-    run_dir = out / "runs" / env_id.split("/")[-1] / f"{method}-{budget}-s{seed}"
-    trainer = Trainer(make_config(env_id, method, budget, seed, env_kwargs=kw), run_dir)
+    run_dir_ = run_dir(out, env_id, method, budget, seed)
+    trainer = Trainer(make_config(env_id, method, budget, seed, env_kwargs=kw), run_dir_)
     if trainer.done_iterations < trainer.cfg.budget.iterations:
         if progress is not None:
             progress(f"train {method} {env_id} seed {seed}")
         trainer.run()
-    return load_policy(run_dir)
+    return load_policy(run_dir_)
 
 
 def _evaluate(cell: Cell, fig: str, policy, out: Path, kw, n_eps, progress) -> dict[str, Any]:
@@ -229,4 +235,117 @@ def plot(agg, out: Path) -> list[Path]:
     return paths
 
 
-__all__ = ["ALL_METHODS", "CONDITIONS", "ENVS", "aggregate", "findings", "plot", "run"]
+CURVE_WINDOW = 10
+"""Iterations pooled per point of a learning curve: cpu-small finishes about one episode per
+iteration, so a single iteration's success rate is 0 or 1."""
+
+
+def windowed_success(rows: Sequence[Mapping[str, str]], window: int = CURVE_WINDOW
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Success over the episodes that finished in the last ``window`` iterations of a run.
+
+    Parameters
+    ----------
+    rows
+        ``curve.csv`` rows (:func:`~contactbench.policies.runner.read_curve`).
+    window
+        Iterations pooled, >= 1.
+
+    Returns
+    -------
+    env_steps : (I,) float64
+    success : (I,) float64
+        Episode-weighted success rate; NaN where no episode finished in the window.
+    """
+    if window < 1:
+        raise ValueError(f"window must be >= 1 iteration; got {window!r}")
+    steps = np.array([float(r["env_steps"]) for r in rows])
+    eps = np.array([float(r["episodes"] or 0) for r in rows])
+    rate = np.array([float(r["success_rate"]) if r["success_rate"] not in ("", None) else 0.0
+                     for r in rows])
+    wins, n = np.cumsum(rate * eps), np.cumsum(eps)
+    lag = np.arange(len(rows)) - window
+    wins = wins - np.where(lag >= 0, wins[np.maximum(lag, 0)], 0.0)
+    n = n - np.where(lag >= 0, n[np.maximum(lag, 0)], 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return steps, np.where(n > 0, wins / np.where(n > 0, n, 1.0), np.nan)
+
+
+def learning_curves(out: Path, budget: str, *, envs: Sequence[str] = ENVS,
+                    methods: Sequence[str] = ALL_METHODS, seeds: Sequence[int] = (0, 1, 2),
+                    window: int = CURVE_WINDOW) -> dict[str, dict[str, dict[str, Any]]]:
+    """Mean windowed success over training seeds with a 95% Student-t interval, per env step.
+
+    Reads the ``curve.csv`` of every trained run :func:`run` left under
+    ``out``; runs not trained yet are skipped, and a method's curve stops at
+    its shortest run.
+
+    Returns
+    -------
+    dict
+        ``{env: {method: {"env_steps", "mean", "lo", "hi" (lists), "runs"}}}``;
+        the interval is the mean's where only one run exists.
+    """
+    from scipy import stats
+
+    curves: dict[str, dict[str, dict[str, Any]]] = {}
+    for env_id in envs:
+        for method in (m for m in methods if m != "open-loop"):
+            runs = []
+            for seed in seeds:
+                path = run_dir(out, env_id, method, budget, seed) / "curve.csv"
+                if path.exists():
+                    runs.append(windowed_success(read_curve(path), window))
+            if not runs:
+                continue
+            length = min(len(r[0]) for r in runs)
+            table = np.stack([r[1][:length] for r in runs])
+            valid = ~np.isnan(table)
+            k = valid.sum(axis=0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean = np.where(k > 0, np.nansum(table, axis=0) / np.maximum(k, 1), np.nan)
+                sd = np.sqrt(np.nansum((table - mean) ** 2, axis=0) / np.maximum(k - 1, 1))
+            t = np.array([stats.t.ppf(0.975, n - 1) if n > 1 else 0.0 for n in k])
+            half = t * sd / np.sqrt(np.maximum(k, 1))
+            curves.setdefault(env_id, {})[method] = {
+                "env_steps": runs[0][0][:length].tolist(), "mean": _nan_list(mean),
+                "lo": _nan_list(np.clip(mean - half, 0.0, 1.0)),
+                "hi": _nan_list(np.clip(mean + half, 0.0, 1.0)), "runs": len(runs)}
+    return curves
+
+
+def _nan_list(a: np.ndarray) -> list[float | None]:
+    return [None if math.isnan(x) else float(x) for x in a]
+
+
+def plot_curves(curves: Mapping[str, Mapping[str, Mapping[str, Any]]], out: Path,
+                window: int = CURVE_WINDOW) -> list[Path]:
+    """``curves_<env>.png``: every method's mean success and its 95% band against env steps."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for env, methods in curves.items():
+        fig, ax = plt.subplots(figsize=(6.4, 3.6))
+        for method, c in methods.items():
+            x = np.asarray(c["env_steps"])
+            y, lo, hi = (np.array([np.nan if v is None else v for v in c[key]])
+                         for key in ("mean", "lo", "hi"))
+            (line,) = ax.plot(x, y, label=f"{method} ({c['runs']} runs)")
+            ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
+        ax.set(xlabel="env steps", ylim=(-0.05, 1.05),
+               ylabel=f"success, last {window} iterations",
+               title=f"{env.split('/')[-1]}: mean over training seeds, 95% t-interval")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = out / f"curves_{env.split('/')[-1]}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+__all__ = ["ALL_METHODS", "CONDITIONS", "CURVE_WINDOW", "ENVS", "aggregate", "findings",
+           "learning_curves", "plot", "plot_curves", "run", "run_dir", "windowed_success"]
