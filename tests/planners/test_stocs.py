@@ -428,3 +428,57 @@ def test_min_slots_sets_the_first_structure_and_is_validated(cube_result):
     assert nlp.structure(9).slots == 12
     with pytest.raises(ValueError, match="min_slots must be >= 1; got 0"):
         StocsConfig(min_slots=0)
+
+
+class _RoundingNoiseSDF:
+    """The floor whose gradient carries x, y noise at rounding level (as a grid's does)."""
+
+    def __init__(self, sdf, seed: int) -> None:
+        self.sdf, self.rng = sdf, np.random.default_rng(seed)
+
+    def query(self, points):
+        phi, grad = self.sdf.query(points)
+        grad = grad.copy()
+        grad[:, :2] += self.rng.uniform(-1e-14, 1e-14, (len(grad), 2))
+        return phi, grad
+
+    def __getattr__(self, name):
+        return getattr(self.sdf, name)
+
+
+def test_relinearising_at_the_same_iterate_keeps_every_contact_force(floor_sdf):
+    """The warm-started edge forces mean the same world forces in the next P(Y^k).
+
+    A floor's normal is (0, 0, 1) up to noise in x and y, so choosing the
+    tangent axis by the normal's smallest component flips between x and y
+    from one linearisation to the next and turns the edge forces by 90 deg.
+    """
+    from contactbench.planners.stocs import StocsNLP
+    from contactbench.planners.stocs.structure import tangent_basis, transported_tangents
+
+    a, b = tangent_basis(np.array([1e-14, 2e-14, 1.0]), False)[0], \
+        tangent_basis(np.array([2e-14, 1e-14, 1.0]), False)[0]
+    assert abs(a @ b) < 1e-9  # the hazard: rounding noise, a quarter turn
+    t1, t2 = transported_tangents(np.array([2e-14, 1e-14, 1.0]), a)
+    assert np.allclose(t1, a) and np.allclose(t2, np.cross([0, 0, 1.0], a))
+    n = np.array([0.0, 0.6, 0.8])
+    t1, t2 = transported_tangents(n, np.array([1.0, 1.0, 0.0]) / np.sqrt(2))
+    assert abs(t1 @ n) < 1e-12 and abs(np.linalg.norm(t1) - 1) < 1e-12
+    assert np.allclose(t2, np.cross(n, t1))
+
+    prob = _cube_push(floor_sdf, env_sdf=_RoundingNoiseSDF(floor_sdf, 0))
+    cfg = StocsConfig(oracle=sip.OracleConfig(kind="mvo", n_t=0, disturbances=()))
+    nlp = StocsNLP(prob, cfg)
+    x = nlp.initial_guess()
+    index = sip.run_oracle(nlp.poses(x), sip.IndexSet(nlp.n_steps), nlp.closest, cfg.oracle)
+    assert index.total() >= 6
+    rng = np.random.default_rng(1)
+    z = [rng.uniform(0.0, 0.5, (m, 2 + nlp.d)) for m in index.counts()]
+    nlp.build(index, 0, x)
+    w = nlp.pack(x, z)
+    before = [nlp._env_forces(w, t) for t in range(nlp.n_steps)]
+    for k in range(1, 4):
+        nlp.build(index, k, x)
+        after = [nlp._env_forces(nlp.pack(x, z), t) for t in range(nlp.n_steps)]
+        for f0, f1 in zip(before, after, strict=True):
+            np.testing.assert_allclose(f1, f0, rtol=0, atol=1e-12)

@@ -27,6 +27,7 @@ from contactbench.planners.stocs.structure import (
     cone_edges,
     slot_bucket,
     tangent_basis,
+    transported_tangents,
 )
 
 
@@ -46,6 +47,8 @@ class StocsNLP:
         self.edges = cone_edges(self.d, problem.planar)
         self._built: dict | None = None
         self._structures: dict[int, MpccStructure] = {}
+        # (knot, cloud id) -> the index point's t1 at its last linearisation.
+        self._tangents: dict[tuple[int, int], np.ndarray] = {}
 
     # -- geometry ------------------------------------------------------------------
     def poses(self, x: np.ndarray) -> np.ndarray:
@@ -170,7 +173,12 @@ class StocsNLP:
             nrm = grad_now / np.maximum(np.linalg.norm(grad_now, axis=1, keepdims=True), 1e-12)
             nrm[~np.any(grad_now, axis=1)] = [0.0, 0.0, 1.0]
             for i in range(len(pts)):
-                t1, t2 = tangent_basis(nrm[i], p.planar)
+                if p.planar:
+                    t1, t2 = tangent_basis(nrm[i], True)
+                else:
+                    key = (t, int(index.ids[t][i]))
+                    t1, t2 = transported_tangents(nrm[i], self._tangents.get(key))
+                    self._tangents[key] = t1
                 bases.append((nrm[i], t1, t2))
                 par[t, i] = np.r_[pts[i], pw_now[i], phi_now[i], nrm[i], t1, t2]
         values = par.reshape(-1)

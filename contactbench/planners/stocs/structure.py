@@ -72,6 +72,39 @@ def tangent_basis(n: np.ndarray, planar: bool, axis: int | None = None,
     return t1, np.cross(n, t1)
 
 
+def transported_tangents(n: np.ndarray, previous: np.ndarray | None
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Tangents of unit ``n`` that keep the direction of an index point's ``previous`` t1.
+
+    The edge forces of a polyhedral cone are coefficients in (t1, t2), and
+    the exchange warm-starts them from the last iterate, so a point's basis
+    must not jump between outer iterations. :func:`tangent_basis` picks its
+    axis by the smallest component of n, which on a floor is a tie between
+    the gradient's rounding-level x and y (1e-14): the basis then turned by
+    90 deg between two linearisations at the same pose, and the warm-started
+    forces no longer balanced (0.9-10 N on a suite pivot, measured). Here
+    ``previous`` is projected onto the new tangent plane; a new point (None)
+    or one whose old t1 is within 25 deg of the new normal takes
+    :func:`tangent_basis`.
+
+    Parameters
+    ----------
+    n : (3,) unit normal
+    previous : (3,) the point's t1 at the last linearisation, or None
+
+    Returns
+    -------
+    t1, t2 : (3,) each, with t2 = n x t1
+    """
+    if previous is not None:
+        t1 = previous - n * float(previous @ n)
+        norm = float(np.linalg.norm(t1))
+        if norm > 0.4:
+            t1 = t1 / norm
+            return t1, np.cross(n, t1)
+    return tangent_basis(n, False)
+
+
 def cone_edges(d: int, planar: bool) -> np.ndarray:
     """(d, 2) coefficients of the edges on the tangent basis (t1, t2)."""
     if planar:
