@@ -430,8 +430,8 @@ def test_min_slots_sets_the_first_structure_and_is_validated(cube_result):
         StocsConfig(min_slots=0)
 
 
-class _RoundingNoiseSDF:
-    """The floor whose gradient carries x, y noise at rounding level (as a grid's does)."""
+class _NoisyNormalSDF:
+    """The floor whose gradient carries x, y noise of 1e-6 (as a grid's on a curved support)."""
 
     def __init__(self, sdf, seed: int) -> None:
         self.sdf, self.rng = sdf, np.random.default_rng(seed)
@@ -439,7 +439,7 @@ class _RoundingNoiseSDF:
     def query(self, points):
         phi, grad = self.sdf.query(points)
         grad = grad.copy()
-        grad[:, :2] += self.rng.uniform(-1e-14, 1e-14, (len(grad), 2))
+        grad[:, :2] += self.rng.uniform(-1e-6, 1e-6, (len(grad), 2))
         return phi, grad
 
     def __getattr__(self, name):
@@ -451,22 +451,25 @@ def test_relinearising_at_the_same_iterate_keeps_every_contact_force(floor_sdf):
 
     A floor's normal is (0, 0, 1) up to noise in x and y, so choosing the
     tangent axis by the normal's smallest component flips between x and y
-    from one linearisation to the next and turns the edge forces by 90 deg.
+    from one linearisation to the next and turns the edge forces by 90 deg;
+    each point's tangents are carried over instead.
     """
     from contactbench.planners.stocs import StocsNLP
     from contactbench.planners.stocs.structure import tangent_basis, transported_tangents
 
+    # A tie read through rounding noise goes to the same axis whatever the noise.
     a, b = tangent_basis(np.array([1e-14, 2e-14, 1.0]), False)[0], \
         tangent_basis(np.array([2e-14, 1e-14, 1.0]), False)[0]
-    assert abs(a @ b) < 1e-9  # the hazard: rounding noise, a quarter turn
-    t1, t2 = transported_tangents(np.array([2e-14, 1e-14, 1.0]), a)
-    assert np.allclose(t1, a) and np.allclose(t2, np.cross([0, 0, 1.0], a))
+    assert np.allclose(a, b, rtol=0, atol=1e-12)
+    turned = np.array([0.0, -1.0, 0.0])  # a point's t1 carried over from a tilted normal
+    t1, t2 = transported_tangents(np.array([2e-14, 1e-14, 1.0]), turned)
+    assert np.allclose(t1, turned) and np.allclose(t2, np.cross([0, 0, 1.0], turned))
     n = np.array([0.0, 0.6, 0.8])
     t1, t2 = transported_tangents(n, np.array([1.0, 1.0, 0.0]) / np.sqrt(2))
     assert abs(t1 @ n) < 1e-12 and abs(np.linalg.norm(t1) - 1) < 1e-12
     assert np.allclose(t2, np.cross(n, t1))
 
-    prob = _cube_push(floor_sdf, env_sdf=_RoundingNoiseSDF(floor_sdf, 0))
+    prob = _cube_push(floor_sdf, env_sdf=_NoisyNormalSDF(floor_sdf, 0))
     cfg = StocsConfig(oracle=sip.OracleConfig(kind="mvo", n_t=0, disturbances=()))
     nlp = StocsNLP(prob, cfg)
     x = nlp.initial_guess()
@@ -481,4 +484,4 @@ def test_relinearising_at_the_same_iterate_keeps_every_contact_force(floor_sdf):
         nlp.build(index, k, x)
         after = [nlp._env_forces(nlp.pack(x, z), t) for t in range(nlp.n_steps)]
         for f0, f1 in zip(before, after, strict=True):
-            np.testing.assert_allclose(f1, f0, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(f1, f0, rtol=0, atol=1e-5)

@@ -61,12 +61,14 @@ def tangent_basis(n: np.ndarray, planar: bool, axis: int | None = None,
     """Two unit tangents orthogonal to unit n (numpy).
 
     3-D: t1 = n x e_axis normalised (``axis`` defaults to the world axis least
-    aligned with n), t2 = n x t1. Planar: t1 = (n_z, 0, -n_x) in the x-z
-    plane and t2 = 0.
+    aligned with n, read from n rounded to 1e-9 so that a tie, such as a
+    floor's normal with rounding-level x and y, goes to the first axis
+    whatever the rounding), t2 = n x t1. Planar: t1 = (n_z, 0, -n_x) in the
+    x-z plane and t2 = 0.
     """
     if planar:
         return np.array([n[2], 0.0, -n[0]]), np.zeros(3)
-    a = np.eye(3)[int(np.argmin(np.abs(n))) if axis is None else axis]
+    a = np.eye(3)[int(np.argmin(np.round(np.abs(n), 9))) if axis is None else axis]
     t1 = np.cross(n, a)
     t1 /= np.linalg.norm(t1)
     return t1, np.cross(n, t1)
