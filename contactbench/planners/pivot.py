@@ -642,8 +642,9 @@ def default_config(problem: PivotProblem, attempt: int = 0) -> StocsConfig:
     return StocsConfig(
         oracle=sip.OracleConfig(kind="mvo") if attempt == 2 else sip.OracleConfig(),
         complementarity=ComplementaritySchedule(tau_0=1e-4, rho=0.1, tau_min=1e-6),
+        # probe_rejected off: not measured on Pivot-v0's nominals, whose banks it would change.
         exchange=sip.ExchangeConfig(time_limit=float(problem.time_limit), penalty_floor=10.0,
-                                    stable_index_stop=attempt == 0))
+                                    stable_index_stop=attempt == 0, probe_rejected=False))
 
 
 def plan_pivot(problem: PivotProblem, cfg: StocsConfig | None = None,

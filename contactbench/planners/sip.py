@@ -457,6 +457,11 @@ class ExchangeConfig:
     # STOCS-3D does and INFEASIBLE is reported only if the last P_k was.
     stop_on_infeasible: bool = False
     deletion: DeletionRule | None = None
+    # After a rejected step, also query the oracle at the rejected inner solution, as
+    # Alg. 3.1 adds the points its line search runs into: the merit rose because
+    # the step met geometry P_k did not hold, and without those points the next
+    # P_k is the same problem from the same iterate.
+    probe_rejected: bool = True
 
     def inner_cap(self, k: int) -> int:
         base, slope, cap = self.inner_iters
@@ -516,6 +521,7 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
     history: list[IterationRecord] = []
     w = None
     last_signature: bytes | None = None
+    probe: np.ndarray | None = None
     for k in range(cfg.max_outer):
         left = cfg.time_limit - (time.perf_counter() - t0)
         if left <= 0:
@@ -530,6 +536,9 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
                 index.keep(t, m)
                 z[t] = z[t][m]
         new_index = oracle(problem.poses(x), index)
+        if probe is not None:
+            new_index = oracle(probe, new_index)
+            probe = None
         added = new_index.total() - index.total()
         t_or = time.perf_counter()
         # Warm start: kept points keep their forces, new points start at 0.
@@ -561,6 +570,8 @@ def exchange(problem: ExchangeProblem, oracle: Callable[[np.ndarray, IndexSet], 
                                       derive_s=sol.derive_s + more.derive_s)
             ls = _line_search(problem, w_k, sol.w, cfg)
         last_infeasible = sol.infeasible
+        if cfg.probe_rejected and not ls.accepted:
+            probe = problem.poses(problem.unpack(sol.w)[0])
         w = problem.interpolate(w_k, sol.w, ls.alpha)
         x, z = problem.unpack(w)
         step_norm = float(ls.alpha * problem.step_norm(w_k, sol.w))

@@ -697,6 +697,37 @@ def test_rejected_step_is_listed_first_and_blocks_the_stop(clock):
     assert out.history[0].failures == [REJECTED, "balance 1 > 0.0002"]
 
 
+class _Probe:
+    """An oracle that finds point 7 only where the trajectory reaches x >= 1."""
+
+    def __init__(self):
+        self.poses = []
+
+    def __call__(self, poses, index):
+        self.poses.append(poses[:, 0].tolist())
+        out = index.copy()
+        if poses[0, 0] >= 1.0:
+            out.add(0, np.array([7.0, 0, 0]), 7, 0.0)
+        return out
+
+
+@pytest.mark.parametrize("probe", [True, False])
+def test_a_rejected_step_queries_the_oracle_where_it_went(clock, probe):
+    # Every step of +1 raises the merit (f = x) and is rejected, so x stays at 0;
+    # the step went to x = 1, where the oracle finds a point x = 0 does not show.
+    oracle = _Probe()
+    cfg = sip.ExchangeConfig(max_outer=2, stable_index_stop=False, probe_rejected=probe)
+    out = sip.exchange(_uphill(clock, terms=[{"balance": 1.0}]), oracle, cfg)
+    assert [h.accepted for h in out.history] == [False, False]
+    if probe:
+        # iteration 1: at x_k, then at the rejected solution of iteration 0
+        assert oracle.poses == [[0.0, 0.0], [0.0, 0.0], [1.0, 1.0]]
+        assert [i.tolist() for i in out.index.ids] == [[7], []]
+    else:
+        assert oracle.poses == [[0.0, 0.0], [0.0, 0.0]]
+        assert [i.tolist() for i in out.index.ids] == [[], []]
+
+
 # Line search on f = x^3 with |b| = |x - 2| from x = 1 to 2: grad f . p = 3,
 # ||b||_1 = 1, mu = 2 * 3 / 1 = 6, phi0 = 1 + 6 = 7 and
 # phi(alpha) = (1 + alpha)^3 + 6 (1 - alpha): 8 at 1, 7.032 at 0.8,

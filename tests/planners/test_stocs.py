@@ -447,7 +447,7 @@ class _NoisyNormalSDF:
 
 
 def test_relinearising_at_the_same_iterate_keeps_every_contact_force(floor_sdf):
-    """The warm-started edge forces mean the same world forces in the next P(Y^k).
+    """With keep_tangents, warm-started edge forces mean the same forces in the next P(Y^k).
 
     A floor's normal is (0, 0, 1) up to noise in x and y, so choosing the
     tangent axis by the normal's smallest component flips between x and y
@@ -457,9 +457,13 @@ def test_relinearising_at_the_same_iterate_keeps_every_contact_force(floor_sdf):
     from contactbench.planners.stocs import StocsNLP
     from contactbench.planners.stocs.structure import tangent_basis, transported_tangents
 
-    # A tie read through rounding noise goes to the same axis whatever the noise.
+    # The hazard: rounding noise re-picks the axis, a quarter turn.
     a, b = tangent_basis(np.array([1e-14, 2e-14, 1.0]), False)[0], \
         tangent_basis(np.array([2e-14, 1e-14, 1.0]), False)[0]
+    assert abs(a @ b) < 1e-9
+    # A new point's tie goes to the same axis whatever the noise.
+    a, b = transported_tangents(np.array([1e-14, 2e-14, 1.0]), None)[0], \
+        transported_tangents(np.array([2e-14, 1e-14, 1.0]), None)[0]
     assert np.allclose(a, b, rtol=0, atol=1e-12)
     turned = np.array([0.0, -1.0, 0.0])  # a point's t1 carried over from a tilted normal
     t1, t2 = transported_tangents(np.array([2e-14, 1e-14, 1.0]), turned)
@@ -470,7 +474,8 @@ def test_relinearising_at_the_same_iterate_keeps_every_contact_force(floor_sdf):
     assert np.allclose(t2, np.cross(n, t1))
 
     prob = _cube_push(floor_sdf, env_sdf=_NoisyNormalSDF(floor_sdf, 0))
-    cfg = StocsConfig(oracle=sip.OracleConfig(kind="mvo", n_t=0, disturbances=()))
+    cfg = StocsConfig(oracle=sip.OracleConfig(kind="mvo", n_t=0, disturbances=()),
+                      keep_tangents=True)
     nlp = StocsNLP(prob, cfg)
     x = nlp.initial_guess()
     index = sip.run_oracle(nlp.poses(x), sip.IndexSet(nlp.n_steps), nlp.closest, cfg.oracle)

@@ -131,7 +131,9 @@ class IpccConfig:
     exchange: sip.ExchangeConfig = field(default_factory=lambda: sip.ExchangeConfig(
         max_outer=100, inner_iters=(30, 10, 200),
         tolerances=sip.Tolerances(step=1e-4, gap=1e-2, balance=1e-2, penetration=1e-3),
-        deletion=sip.DeletionRule(z_min=0.01, g_max=1e-2, keep_if="either")))
+        deletion=sip.DeletionRule(z_min=0.01, g_max=1e-2, keep_if="either"),
+        # Not yet measured on the sphere sweep; off keeps Table 3.2's planner.
+        probe_rejected=False))
     tau_0: float = 1e-2
     tau_rho: float = 0.2
     tau_min: float = 1e-4

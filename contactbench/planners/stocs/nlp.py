@@ -173,8 +173,8 @@ class StocsNLP:
             nrm = grad_now / np.maximum(np.linalg.norm(grad_now, axis=1, keepdims=True), 1e-12)
             nrm[~np.any(grad_now, axis=1)] = [0.0, 0.0, 1.0]
             for i in range(len(pts)):
-                if p.planar:
-                    t1, t2 = tangent_basis(nrm[i], True)
+                if p.planar or not self.cfg.keep_tangents:
+                    t1, t2 = tangent_basis(nrm[i], p.planar)
                 else:
                     key = (t, int(index.ids[t][i]))
                     t1, t2 = transported_tangents(nrm[i], self._tangents.get(key))

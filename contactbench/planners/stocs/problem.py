@@ -233,6 +233,13 @@ class StocsConfig:
     # Index-point slots of the first structure derived: each new slot count derives the
     # MPCC's Hessian again, and padded slots cost little in the solve.
     min_slots: int = 4
+    # Carry each index point's pyramid tangents over between linearisations
+    # (structure.transported_tangents) instead of re-picking the axis, which on a
+    # floor turns warm-started edge forces by 90 deg at rounding-level ties. Off by
+    # default: with it, the thesis table lost the shoe push (15 of 16) and a suite
+    # run fell from 23 to 18 of 36, though the koala pivots needed half the outer
+    # iterations (BENCHMARKS.md, "Pyramid tangents").
+    keep_tangents: bool = True
     verbose: bool = False
 
     def __post_init__(self) -> None:

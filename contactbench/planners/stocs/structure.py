@@ -61,14 +61,12 @@ def tangent_basis(n: np.ndarray, planar: bool, axis: int | None = None,
     """Two unit tangents orthogonal to unit n (numpy).
 
     3-D: t1 = n x e_axis normalised (``axis`` defaults to the world axis least
-    aligned with n, read from n rounded to 1e-9 so that a tie, such as a
-    floor's normal with rounding-level x and y, goes to the first axis
-    whatever the rounding), t2 = n x t1. Planar: t1 = (n_z, 0, -n_x) in the
-    x-z plane and t2 = 0.
+    aligned with n), t2 = n x t1. Planar: t1 = (n_z, 0, -n_x) in the x-z
+    plane and t2 = 0.
     """
     if planar:
         return np.array([n[2], 0.0, -n[0]]), np.zeros(3)
-    a = np.eye(3)[int(np.argmin(np.round(np.abs(n), 9))) if axis is None else axis]
+    a = np.eye(3)[int(np.argmin(np.abs(n))) if axis is None else axis]
     t1 = np.cross(n, a)
     t1 /= np.linalg.norm(t1)
     return t1, np.cross(n, t1)
@@ -79,15 +77,16 @@ def transported_tangents(n: np.ndarray, previous: np.ndarray | None
     """Tangents of unit ``n`` that keep the direction of an index point's ``previous`` t1.
 
     The edge forces of a polyhedral cone are coefficients in (t1, t2), and
-    the exchange warm-starts them from the last iterate, so a point's basis
-    must not jump between outer iterations. :func:`tangent_basis` picks its
-    axis by the smallest component of n, which on a floor is a tie between
-    the gradient's rounding-level x and y (1e-14): the basis then turned by
-    90 deg between two linearisations at the same pose, and the warm-started
-    forces no longer balanced (0.9-10 N on a suite pivot, measured). Here
-    ``previous`` is projected onto the new tangent plane; a new point (None)
-    or one whose old t1 is within 25 deg of the new normal takes
-    :func:`tangent_basis`.
+    the exchange warm-starts them from the last iterate. :func:`tangent_basis`
+    picks its axis by the smallest component of n, which on a floor is a tie
+    between the gradient's rounding-level x and y (1e-14), so the basis can
+    turn by 90 deg between two linearisations at the same pose, and the
+    warm-started forces no longer balance (0.9-10 N on a suite pivot,
+    measured). Here ``previous`` is projected onto the new tangent plane; a
+    new point (None), or one whose old t1 lies within 25 deg of the new
+    normal, takes the axis least aligned with n rounded to 1e-9 (a tie goes
+    to the first axis whatever the rounding). ``StocsConfig.keep_tangents``
+    selects this rule.
 
     Parameters
     ----------
@@ -104,7 +103,7 @@ def transported_tangents(n: np.ndarray, previous: np.ndarray | None
         if norm > 0.4:
             t1 = t1 / norm
             return t1, np.cross(n, t1)
-    return tangent_basis(n, False)
+    return tangent_basis(n, False, int(np.argmin(np.round(np.abs(n), 9))))
 
 
 def cone_edges(d: int, planar: bool) -> np.ndarray:
