@@ -92,6 +92,11 @@ def eval_cmd(
     env_kwargs: Annotated[str | None, typer.Option(
         help='Extra env keyword arguments as JSON, e.g. \'{"objects": ["peg"]}\' (a '
              "leaderboard protocol's, as its page prints them).")] = None,
+    workers: Annotated[int, typer.Option(
+        min=1, help="Episodes run in parallel, one env per worker (same results).")] = 1,
+    executor: Annotated[str, typer.Option(help="local (process pool) or ray.")] = "local",
+    ray_address: Annotated[str | None, typer.Option(
+        help="With --executor ray: an existing cluster (e.g. ray://host:10001, auto).")] = None,
 ) -> None:
     """Score a policy on an env and print the scorecard (results JSON with --out)."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
@@ -99,10 +104,15 @@ def eval_cmd(
     from contactbench.datasets.cli import parse_env_kwargs
     from contactbench.envs.context import PERTURBATIONS, SPLITS
     from contactbench.evaluation import episode_seeds, evaluate, make_env
+    from contactbench.executor import check_executor
     from contactbench.policies import load_policy
     from contactbench.scorecard import scorecard
 
     check_env_ids(env_id)
+    try:
+        check_executor(executor, workers, ray_address)
+    except ValueError as exc:
+        fail(str(exc))
     if split not in SPLITS:
         fail(f"--split must be one of {SPLITS}; got {split!r}")
     if perturbation not in PERTURBATIONS:
@@ -128,8 +138,12 @@ def eval_cmd(
             ok += int(r.success)
             bar.update(task, advance=1, ok=ok)
 
-        doc = evaluate(env_id, pol, split=split, perturbation=perturbation, seeds=seeds,
-                       env_kwargs=kwargs, seed=seed, progress=step)
+        try:
+            doc = evaluate(env_id, pol, split=split, perturbation=perturbation, seeds=seeds,
+                           env_kwargs=kwargs, seed=seed, progress=step, workers=workers,
+                           executor=executor, ray_address=ray_address)
+        except ValueError as exc:  # an executor that cannot run, a policy that cannot travel
+            fail(str(exc))
     console.print(scorecard(doc))
     write_json(console, out, doc)
 
@@ -461,6 +475,8 @@ def reproduce_pcip(
     episodes: Annotated[int | None, typer.Option(
         min=1, help="Episodes per condition (default: 30 cpu-small, 100 full).")] = None,
     reps: Annotated[int, typer.Option(min=100, help="Bootstrap resamples (rliable).")] = 50_000,
+    workers: Annotated[int, typer.Option(
+        min=1, help="Processes evaluating each cell's episodes (same results).")] = 1,
 ) -> None:
     """Figs. 7.7 / 7.8: train, evaluate ID/OOD x none/narrow/wide, IQM with 95% CIs."""
     with requires_extra("train"):
@@ -475,7 +491,8 @@ def reproduce_pcip(
     with console.status("reproduce pcip") as status:
         try:
             rows = pcip.run(budget, out, envs=env_list, methods=method_list, seeds=seed_list,
-                            episodes=episodes, progress=lambda msg: status.update(msg))
+                            episodes=episodes, progress=lambda msg: status.update(msg),
+                            workers=workers)
         except ValueError as exc:
             fail(str(exc))
     agg = pcip.aggregate(rows, reps=reps)

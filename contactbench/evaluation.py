@@ -10,8 +10,10 @@ the policy, the split, the perturbation and the seeds, except the
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import pickle
 import platform
 import subprocess
 import time
@@ -29,6 +31,7 @@ import numpy as np
 import contactbench
 from contactbench.envs.context import PERTURBATIONS, SPLITS, check_choice
 from contactbench.envs.registry import REGISTRY, check_env_kwargs
+from contactbench.executor import check_executor, run_tasks
 from contactbench.policies.base import Policy
 
 SCHEMA_VERSION = 1
@@ -183,7 +186,9 @@ def env_spec(env_id: str, env: gym.Env) -> dict[str, Any]:
 def evaluate(env_id: str, policy: Policy, *, split: str = "train", perturbation: str = "narrow",
              seeds: Sequence[int], env_kwargs: dict[str, Any] | None = None,
              seed: int | None = None,
-             progress: Callable[[EpisodeResult], None] | None = None) -> dict[str, Any]:
+             progress: Callable[[EpisodeResult], None] | None = None,
+             workers: int = 1, executor: str = "local",
+             ray_address: str | None = None) -> dict[str, Any]:
     """Evaluate ``policy`` on one episode per seed and return the results document.
 
     Parameters
@@ -191,33 +196,58 @@ def evaluate(env_id: str, policy: Policy, *, split: str = "train", perturbation:
     env_id
         A registered id, e.g. ``"contactbench/Insert-v0"``.
     policy
-        Any :class:`~contactbench.policies.Policy`.
+        Any :class:`~contactbench.policies.Policy`; with more than one worker
+        or with Ray it must pickle (the shipped and trained policies do).
     split, perturbation
         Table 7.4 context distribution and Table 7.5 sensing error.
     seeds
         Env seeds, one episode each (see :func:`episode_seeds`).
     seed
         The ``--seed`` the seeds came from, recorded when given.
+    progress
+        Called with each episode's result as it finishes.
+    workers, executor, ray_address
+        Where the episodes run (:func:`contactbench.executor.run_tasks`):
+        one process each with its own env, on a local pool or a Ray cluster.
+        Each episode is reset from its seed, so the episodes are the same
+        whatever the workers; only ``timing`` differs.
 
     Returns
     -------
     dict
-        Valid under ``results.schema.json``.
+        Valid under ``results.schema.json``, episodes in the order of ``seeds``.
     """
     if not seeds:
         raise ValueError("pass at least one seed")
+    check_executor(executor, workers, ray_address)
     t0 = time.perf_counter()
     env = make_env(env_id, policy, split, perturbation, env_kwargs)
     try:
         spec = env_spec(env_id, env)
-        results = []
-        for s in seeds:
-            r = run_episode(env, policy, int(s))
-            results.append(r)
-            if progress is not None:
-                progress(r)
+        if workers == 1 and executor == "local":
+            results = []
+            for s in seeds:
+                r = run_episode(env, policy, int(s))
+                results.append(r)
+                if progress is not None:
+                    progress(r)
     finally:
         env.close()
+    if workers > 1 or executor != "local":
+        try:
+            blob = pickle.dumps(policy)
+        except Exception as exc:
+            raise ValueError(f"the policy {policy.name!r} cannot be pickled for other processes "
+                             f"({type(exc).__name__}: {exc}); pass workers=1 (--workers 1) or "
+                             "a policy package") from None
+        job = (env_id, blob, split, perturbation, pickle.dumps(dict(env_kwargs or {})))
+        by_index: dict[int, EpisodeResult] = {}
+        for i, r in run_tasks(episode_task, [(*job, i, int(s)) for i, s in enumerate(seeds)],
+                              workers, executor, ray_address):
+            by_index[i] = r
+            if progress is not None:
+                progress(r)
+        results = [by_index[i] for i in range(len(seeds))]
     wall = time.perf_counter() - t0
     steps = sum(r.steps for r in results)
     return {
@@ -236,6 +266,22 @@ def evaluate(env_id: str, policy: Policy, *, split: str = "train", perturbation:
         "timing": {"wall_s": wall, "env_steps": steps,
                    "steps_per_s": steps / wall if wall > 0 else None},
     }
+
+
+_WORKER_ENVS: dict[tuple[str, ...], tuple[gym.Env, Policy]] = {}
+
+
+def episode_task(env_id: str, policy_blob: bytes, split: str, perturbation: str,
+                 env_kwargs_blob: bytes, index: int, seed: int) -> tuple[int, EpisodeResult]:
+    """Worker: episode ``index`` from ``reset(seed=seed)``; the env is made once per process."""
+    key = (env_id, hashlib.sha256(policy_blob).hexdigest(), split, perturbation,
+           hashlib.sha256(env_kwargs_blob).hexdigest())
+    if key not in _WORKER_ENVS:
+        policy = pickle.loads(policy_blob)
+        _WORKER_ENVS[key] = (make_env(env_id, policy, split, perturbation,
+                                      pickle.loads(env_kwargs_blob)), policy)
+    env, policy = _WORKER_ENVS[key]
+    return index, run_episode(env, policy, seed)
 
 
 def results_schema() -> dict[str, Any]:
@@ -276,6 +322,7 @@ __all__ = [
     "SCHEMA_VERSION",
     "EpisodeResult",
     "episode_seeds",
+    "episode_task",
     "evaluate",
     "make_env",
     "results_schema",

@@ -36,6 +36,29 @@ def test_eval_is_deterministic_apart_from_timings(doc):
     assert [e["return"] for e in other["episodes"]] != [e["return"] for e in doc["episodes"]]
 
 
+def test_parallel_workers_give_the_same_episodes(doc):
+    """Two worker processes, each with its own env, score the same episodes in seed order."""
+    seen = []
+    par = evaluate("contactbench/Insert-v0", OpenLoopPolicy(), split="train",
+                   perturbation="wide", seeds=episode_seeds(5, 3), seed=5, env_kwargs=SMALL,
+                   workers=2, progress=seen.append)
+    assert json.dumps(strip_timing(par), sort_keys=True) == \
+        json.dumps(strip_timing(doc), sort_keys=True)
+    assert sorted(r.seed for r in seen) == sorted(episode_seeds(5, 3))
+
+
+def test_a_policy_that_cannot_travel_to_workers_is_refused_with_what_to_pass():
+    class Local(OpenLoopPolicy):  # a class inside a function does not pickle
+        pass
+
+    with pytest.raises(ValueError, match=r"cannot be pickled .* pass workers=1"):
+        evaluate("contactbench/Insert-v0", Local(), seeds=[1], env_kwargs=SMALL, workers=2)
+    with pytest.raises(ValueError, match="executor must be one of"):
+        evaluate("contactbench/Insert-v0", OpenLoopPolicy(), seeds=[1], executor="dask")
+    with pytest.raises(ValueError, match="--ray-address needs --executor ray"):
+        evaluate("contactbench/Insert-v0", OpenLoopPolicy(), seeds=[1], ray_address="auto")
+
+
 def test_results_validate_and_hold_what_the_issue_lists(doc):
     validate_results(json.loads(json.dumps(doc)))
     assert doc["env_id"] == "contactbench/Insert-v0" and doc["env_spec"]["max_episode_steps"]
@@ -122,6 +145,9 @@ def test_eval_cli_writes_json_and_prints_the_scorecard(tmp_path):
     (["--env", "contactbench/Insert-v0", "--split", "val"], "--split"),
     (["--env", "contactbench/Insert-v0", "--perturbation", "huge"], "--perturbation"),
     (["--env", "contactbench/Insert-v0", "--policy", "/no/such/dir"], "open-loop"),
+    (["--env", "contactbench/Insert-v0", "--executor", "dask"], "executor must be one of"),
+    (["--env", "contactbench/Insert-v0", "--ray-address", "auto"],
+     "--ray-address needs --executor ray"),
 ])
 def test_eval_cli_bad_input_is_one_clear_line(args, message):
     res = CliRunner().invoke(app, ["eval", *args, "--episodes", "1"])

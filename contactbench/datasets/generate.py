@@ -21,9 +21,7 @@ import fcntl
 import json
 import time
 from collections.abc import Iterator, Mapping
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -55,8 +53,8 @@ from contactbench.datasets.writer import (
 from contactbench.envs.context import PERTURBATIONS, SPLITS, check_choice
 from contactbench.envs.registry import REGISTRY, check_env_kwargs
 from contactbench.evaluation import episode_seeds, make_env, package_versions
+from contactbench.executor import EXECUTORS, ExecutorError, check_executor, run_tasks
 
-EXECUTORS = ("local", "ray")
 # Keyword arguments generate sets itself, so --env-kwargs may not.
 RESERVED_KWARGS: Mapping[str, str] = MappingProxyType(
     {k: "--split, --perturbation and --policy" for k in
@@ -190,42 +188,6 @@ def episode_task(spec_json: str, index: int, seed: int) -> tuple[int, bytes, dic
                                                     "status": rec.meta["planner_status"]}
 
 
-def _run_local(spec_json: str, items: list[tuple[int, int]], workers: int
-               ) -> Iterator[tuple[int, bytes, dict[str, Any]]]:
-    if workers == 1:
-        for i, s in items:
-            yield episode_task(spec_json, i, s)
-        return
-    # spawn: pybullet and BLAS state are never shared with a forked parent.
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(episode_task, spec_json, i, s) for i, s in items]
-        try:
-            for fut in as_completed(futures):
-                yield fut.result()
-        except BaseException:
-            for f in futures:
-                f.cancel()
-            raise
-
-
-def _run_ray(spec_json: str, items: list[tuple[int, int]], workers: int,
-             address: str | None) -> Iterator[tuple[int, bytes, dict[str, Any]]]:
-    try:
-        import ray
-    except ImportError:
-        raise DatasetError("--executor ray needs Ray (pip install 'ray[default]'), or use "
-                           "--executor local") from None
-    if address is None:
-        ray.init(num_cpus=workers, ignore_reinit_error=True, log_to_driver=False)
-    else:
-        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
-    task = ray.remote(num_cpus=1)(episode_task)
-    refs = [task.remote(spec_json, i, s) for i, s in items]
-    while refs:
-        done, refs = ray.wait(refs, num_returns=1)
-        yield ray.get(done[0])
-
-
 @contextlib.contextmanager
 def _locked(root: Path) -> Iterator[None]:
     """One generator per folder at a time (a second one would race the finalize)."""
@@ -312,11 +274,7 @@ def generate(spec: GenerateSpec, out: str | Path, *, workers: int = 1,
     DatasetError
         ``out`` holds something else, or Ray is missing.
     """
-    check_choice("executor", executor, EXECUTORS)
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
-    if ray_address is not None and executor != "ray":
-        raise ValueError("--ray-address needs --executor ray")
+    check_executor(executor, workers, ray_address)
     root = Path(out)
     t0 = time.perf_counter()
     with _locked(root):
@@ -345,9 +303,9 @@ def generate(spec: GenerateSpec, out: str | Path, *, workers: int = 1,
                    desc=f"{spec.kind} {spec.env_id}", unit="ep", disable=not progress,
                    dynamic_ncols=True)
         try:
-            runner = (_run_local(spec_json, items, workers) if executor == "local"
-                      else _run_ray(spec_json, items, workers, ray_address))
-            for index, data, timing in runner:
+            runner = run_tasks(episode_task, [(spec_json, i, s) for i, s in items], workers,
+                               executor, ray_address)
+            for index, data, timing in _dataset_errors(runner):
                 write_shard(root, index, data)
                 atomic_write_json(timing_path(root, index), timing)
                 ok += timing.get("status") == "SUCCESS"
@@ -367,6 +325,14 @@ def generate(spec: GenerateSpec, out: str | Path, *, workers: int = 1,
         manifest = finalize(root, header, spec.episodes)
     return GenerateResult(root, manifest, len(items), spec.episodes - len(items),
                           time.perf_counter() - t0, repaired)
+
+
+def _dataset_errors(results: Iterator[Any]) -> Iterator[Any]:
+    """The executor's results; an executor that cannot run (Ray missing) as a DatasetError."""
+    try:
+        yield from results
+    except ExecutorError as exc:
+        raise DatasetError(str(exc)) from None
 
 
 def _policy_json(spec: GenerateSpec) -> dict[str, Any] | None:

@@ -72,8 +72,12 @@ def _env_kwargs(env_id: str, budget: str) -> dict[str, Any]:
 def run(budget: str, out: Path, *, envs: Sequence[str] = ENVS,
         methods: Sequence[str] = ALL_METHODS, seeds: Sequence[int] = (0, 1, 2),
         episodes: int | None = None,
-        progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+        progress: Callable[[str], None] | None = None,
+        workers: int = 1) -> list[dict[str, Any]]:
     """Train what is missing, evaluate every cell, return one row per cell.
+
+    ``workers`` processes evaluate each cell's episodes in parallel
+    (:func:`~contactbench.evaluation.evaluate`; the same episodes as one).
 
     Raises
     ------
@@ -97,7 +101,7 @@ def run(budget: str, out: Path, *, envs: Sequence[str] = ENVS,
                 policy = _policy(env_id, method, budget, seed, out, kw, progress)
                 for fig, split, pert in CONDITIONS:
                     cell = Cell(env_id, method, seed, split, pert)
-                    rows.append(_evaluate(cell, fig, policy, out, kw, n_eps, progress))
+                    rows.append(_evaluate(cell, fig, policy, out, kw, n_eps, progress, workers))
     return rows
 
 
@@ -118,7 +122,8 @@ def _policy(env_id, method, budget, seed, out, kw, progress):
     return load_policy(run_dir_)
 
 
-def _evaluate(cell: Cell, fig: str, policy, out: Path, kw, n_eps, progress) -> dict[str, Any]:
+def _evaluate(cell: Cell, fig: str, policy, out: Path, kw, n_eps, progress, workers: int = 1
+              ) -> dict[str, Any]:
     path = out / "eval" / cell.name()
     if path.exists():
         doc = json.loads(path.read_text())
@@ -128,7 +133,8 @@ def _evaluate(cell: Cell, fig: str, policy, out: Path, kw, n_eps, progress) -> d
                      f"{cell.perturbation}")
         # The same contexts for every method and training seed of a condition.
         doc = evaluate(cell.env_id, policy, split=cell.split, perturbation=cell.perturbation,
-                       seeds=episode_seeds(EVAL_SEED_BASE, n_eps), env_kwargs=kw)
+                       seeds=episode_seeds(EVAL_SEED_BASE, n_eps), env_kwargs=kw,
+                       workers=workers)
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write_text(path, json.dumps(doc))
     return {"env_id": cell.env_id, "method": cell.method, "seed": cell.seed, "figure": fig,
@@ -226,13 +232,20 @@ def plot(agg, out: Path) -> list[Path]:
             ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
             ax.set(ylim=(0, 1.05), ylabel="success (IQM, 95% CI)",
                    title=f"Fig. {fig_id}: {env.split('/')[-1]}")
-            ax.legend(fontsize=7)
-            fig.tight_layout()
-            path = out / f"fig{fig_id.replace('.', '_')}_{env.split('/')[-1]}.png"
-            fig.savefig(path, dpi=110)
-            plt.close(fig)
-            paths.append(path)
+            paths.append(_save(fig, ax, out / f"fig{fig_id.replace('.', '_')}_"
+                                            f"{env.split('/')[-1]}.png"))
     return paths
+
+
+def _save(fig, ax, path: Path) -> Path:
+    """Legend, layout, the PNG at ``path``, the figure closed."""
+    import matplotlib.pyplot as plt
+
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 CURVE_WINDOW = 10
@@ -338,12 +351,7 @@ def plot_curves(curves: Mapping[str, Mapping[str, Mapping[str, Any]]], out: Path
         ax.set(xlabel="env steps", ylim=(-0.05, 1.05),
                ylabel=f"success, last {window} iterations",
                title=f"{env.split('/')[-1]}: mean over training seeds, 95% t-interval")
-        ax.legend(fontsize=7)
-        fig.tight_layout()
-        path = out / f"curves_{env.split('/')[-1]}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(_save(fig, ax, out / f"curves_{env.split('/')[-1]}.png"))
     return paths
 
 
