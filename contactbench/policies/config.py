@@ -86,7 +86,7 @@ class Budget:
     Attributes
     ----------
     name
-        ``cpu-small``, ``full`` or ``smoke``.
+        ``cpu-small``, ``cpu-medium``, ``full`` or ``smoke``.
     num_envs
         Parallel envs, one process each.
     iterations
@@ -109,6 +109,13 @@ BUDGETS: Mapping[str, Budget] = MappingProxyType({
         # Fits a 2-core machine: 2 processes, 51,200 env steps, tens of minutes.
         Budget("cpu-small", num_envs=2, iterations=200, checkpoint_every=20,
                description="2 envs x 128 steps x 200 iterations = 51,200 env steps"),
+        # Sized for at most 2 h on a 2-core machine with the slowest method: PCIP trained at
+        # 110 env steps/s on Insert-v0 (idle) and 130 on Pivot-v0 (one other process running)
+        # over 3 iterations, so 640,000 steps should take 1.4-1.6 h (an estimate: no run has
+        # gone to the end; BENCHMARKS.md, training throughput). Not millions: Table 7.6's
+        # 8-epoch update costs more CPU per env step than the simulator on 2 cores.
+        Budget("cpu-medium", num_envs=2, iterations=2500, checkpoint_every=100,
+               description="2 envs x 128 steps x 2500 iterations = 640,000 env steps"),
         # The thesis' scale: 64 envs x 128 = one 8192 minibatch per epoch, as Table 7.6 has.
         Budget("full", num_envs=64, iterations=2000, checkpoint_every=50,
                description="64 envs x 128 steps x 2000 iterations = 16.4 M env steps"),

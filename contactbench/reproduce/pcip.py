@@ -47,7 +47,7 @@ CONDITIONS: tuple[tuple[str, str, str], ...] = (
     ("7.7", "train", "narrow"), ("7.7", "test", "narrow"),
     ("7.8", "train", "none"), ("7.8", "train", "narrow"), ("7.8", "train", "wide"),
 )
-EPISODES = {"smoke": 1, "cpu-small": 30, "full": 100}
+EPISODES = {"smoke": 1, "cpu-small": 30, "cpu-medium": 50, "full": 100}
 EVAL_SEED_BASE = 10_000  # evaluation seeds never overlap the training seeds
 
 

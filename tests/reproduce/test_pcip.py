@@ -98,3 +98,11 @@ def test_learning_curves_average_the_seeds_with_a_t_interval(tmp_path):
     assert c["lo"][1] == pytest.approx(max(0.0, m - half))
     assert c["hi"][1] == pytest.approx(min(1.0, m + half))
     assert pcip.plot_curves(curves, tmp_path)[0].stat().st_size > 1000
+
+
+def test_every_training_budget_has_its_evaluation_size():
+    from contactbench.policies.config import BUDGETS, make_config
+
+    assert set(pcip.EPISODES) == set(BUDGETS)
+    medium = make_config("contactbench/Insert-v0", "pcip", "cpu-medium", 0)
+    assert medium.budget.num_envs * medium.horizon * medium.budget.iterations == 640_000
