@@ -220,20 +220,16 @@ def evaluate(env_id: str, policy: Policy, *, split: str = "train", perturbation:
     if not seeds:
         raise ValueError("pass at least one seed")
     check_executor(executor, workers, ray_address)
+    parallel = workers > 1 or executor != "local"
     t0 = time.perf_counter()
     env = make_env(env_id, policy, split, perturbation, env_kwargs)
     try:
         spec = env_spec(env_id, env)
-        if workers == 1 and executor == "local":
-            results = []
-            for s in seeds:
-                r = run_episode(env, policy, int(s))
-                results.append(r)
-                if progress is not None:
-                    progress(r)
+        results = [] if parallel else [_report(run_episode(env, policy, int(s)), progress)
+                                       for s in seeds]
     finally:
         env.close()
-    if workers > 1 or executor != "local":
+    if parallel:
         try:
             blob = pickle.dumps(policy)
         except Exception as exc:
@@ -241,13 +237,11 @@ def evaluate(env_id: str, policy: Policy, *, split: str = "train", perturbation:
                              f"({type(exc).__name__}: {exc}); pass workers=1 (--workers 1) or "
                              "a policy package") from None
         job = (env_id, blob, split, perturbation, pickle.dumps(dict(env_kwargs or {})))
-        by_index: dict[int, EpisodeResult] = {}
+        done: dict[int, EpisodeResult] = {}
         for i, r in run_tasks(episode_task, [(*job, i, int(s)) for i, s in enumerate(seeds)],
                               workers, executor, ray_address):
-            by_index[i] = r
-            if progress is not None:
-                progress(r)
-        results = [by_index[i] for i in range(len(seeds))]
+            done[i] = _report(r, progress)
+        results = [done[i] for i in range(len(seeds))]
     wall = time.perf_counter() - t0
     steps = sum(r.steps for r in results)
     return {
@@ -266,6 +260,13 @@ def evaluate(env_id: str, policy: Policy, *, split: str = "train", perturbation:
         "timing": {"wall_s": wall, "env_steps": steps,
                    "steps_per_s": steps / wall if wall > 0 else None},
     }
+
+
+def _report(r: EpisodeResult, progress: Callable[[EpisodeResult], None] | None
+            ) -> EpisodeResult:
+    if progress is not None:
+        progress(r)
+    return r
 
 
 _WORKER_ENVS: dict[tuple[str, ...], tuple[gym.Env, Policy]] = {}
