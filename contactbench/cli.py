@@ -153,8 +153,8 @@ def train_cmd(
     env_id: Annotated[str, typer.Option("--env", help="Env id, e.g. contactbench/Insert-v0.")],
     method: Annotated[str, typer.Option(
         help="rl, rrl, pcip, pcip-np, pcip-nc or pcip-nw (thesis Table 7.3).")],
-    budget: Annotated[str, typer.Option(help="cpu-small, cpu-medium or full (or smoke, for tests).")]
-    = "cpu-small",
+    budget: Annotated[str, typer.Option(
+        help="cpu-small, cpu-medium or full (or smoke, for tests).")] = "cpu-small",
     seed: Annotated[int, typer.Option(min=0, help="Training seed.")] = 0,
     out: Annotated[Path | None, typer.Option(
         help="Run directory (default runs/<env>/<method>-<budget>-s<seed>); rerun to resume.")]
@@ -463,8 +463,8 @@ def reproduce_ipcc(
 
 @reproduce_app.command("pcip")
 def reproduce_pcip(
-    budget: Annotated[str, typer.Option(help="cpu-small, cpu-medium or full (smoke: a quick check).")]
-    = "cpu-small",
+    budget: Annotated[str, typer.Option(
+        help="cpu-small, cpu-medium or full (smoke: a quick check).")] = "cpu-small",
     out: Annotated[Path, typer.Option(help="Runs, evaluations, JSON and figures go here.")]
     = Path("reproduce-pcip"),
     envs: Annotated[str | None, typer.Option(
