@@ -67,24 +67,24 @@ def main() -> None:
                     "method", "code", "repeat", "train_steps_per_s", "raw_steps_per_s",
                     "ratio", "phases_s", "error")}), flush=True)
             k += 1
+    def mean(method: str, tag: str, key: str) -> float | None:
+        vals = [r[key] for r in rows if r.get("method") == method and r["code"] == tag
+                and key in r]
+        return float(np.mean(vals)) if vals else None
+
     summary = {}
     for method in args.methods.split(","):
-        rate = {tag: [r["train_steps_per_s"] for r in rows
-                      if r.get("method") == method and r["code"] == tag
-                      and "train_steps_per_s" in r] for tag in ("base", "head")}
-        raw = {tag: [r["raw_steps_per_s"] for r in rows
-                     if r.get("method") == method and r["code"] == tag
-                     and "raw_steps_per_s" in r] for tag in ("base", "head")}
-        if rate["base"] and rate["head"]:
-            b, h = float(np.mean(rate["base"])), float(np.mean(rate["head"]))
-            summary[method] = {"base_train_steps_per_s": b, "head_train_steps_per_s": h,
-                               "head_over_base": h / b,
-                               "base_train_over_raw": b / float(np.mean(raw["base"])),
-                               "head_train_over_raw": h / float(np.mean(raw["head"]))}
-            print(f"{method:8s} base {b:6.1f} steps/s | head {h:6.1f} steps/s | "
-                  f"head / base {h / b:.2f} | train / raw: base "
-                  f"{summary[method]['base_train_over_raw']:.0%}, head "
-                  f"{summary[method]['head_train_over_raw']:.0%}")
+        b, h = mean(method, "base", "train_steps_per_s"), mean(method, "head", "train_steps_per_s")
+        if b is None or h is None:
+            continue
+        summary[method] = {"base_train_steps_per_s": b, "head_train_steps_per_s": h,
+                           "head_over_base": h / b,
+                           "base_train_over_raw": b / mean(method, "base", "raw_steps_per_s"),
+                           "head_train_over_raw": h / mean(method, "head", "raw_steps_per_s")}
+        print(f"{method:8s} base {b:6.1f} steps/s | head {h:6.1f} steps/s | "
+              f"head / base {h / b:.2f} | train / raw: base "
+              f"{summary[method]['base_train_over_raw']:.0%}, head "
+              f"{summary[method]['head_train_over_raw']:.0%}")
     if args.json is not None:
         args.json.write_text(json.dumps({"env_id": args.env, "runs": rows, "summary": summary},
                                         indent=1))

@@ -71,6 +71,7 @@ def ray_cluster():
         import ray
 
         ray.shutdown()
+        # `ray stop` stops every Ray process of this user on the machine, not only this head.
         subprocess.run([ray_bin, "stop", "--force"], env=env, capture_output=True, timeout=120)
         shutil.rmtree(tmp, ignore_errors=True)
         for k, v in saved.items():

@@ -113,13 +113,13 @@ def run_dir(out: Path, env_id: str, method: str, budget: str, seed: int) -> Path
 def _policy(env_id, method, budget, seed, out, kw, progress):
     if method == "open-loop":
         return OpenLoopPolicy()
-    run_dir_ = run_dir(out, env_id, method, budget, seed)
-    trainer = Trainer(make_config(env_id, method, budget, seed, env_kwargs=kw), run_dir_)
+    directory = run_dir(out, env_id, method, budget, seed)
+    trainer = Trainer(make_config(env_id, method, budget, seed, env_kwargs=kw), directory)
     if trainer.done_iterations < trainer.cfg.budget.iterations:
         if progress is not None:
             progress(f"train {method} {env_id} seed {seed}")
         trainer.run()
-    return load_policy(run_dir_)
+    return load_policy(directory)
 
 
 def _evaluate(cell: Cell, fig: str, policy, out: Path, kw, n_eps, progress, workers: int = 1

@@ -235,10 +235,9 @@ class StocsConfig:
     min_slots: int = 4
     # Carry each index point's pyramid tangents over between linearisations
     # (structure.transported_tangents) instead of re-picking the axis, which on a
-    # floor turns warm-started edge forces by 90 deg at rounding-level ties. Off by
-    # default: with it, the thesis table lost the shoe push (15 of 16) and a suite
-    # run fell from 23 to 18 of 36, though the koala pivots needed half the outer
-    # iterations (BENCHMARKS.md, "Pyramid tangents").
+    # floor turns warm-started edge forces by 90 deg at rounding-level ties. With
+    # probe_rejected, the thesis tables: 16 of 16, the koala pivots in half the outer
+    # iterations; alone, it lost the shoe push (BENCHMARKS.md, "Pyramid tangents").
     keep_tangents: bool = True
     verbose: bool = False
 

@@ -81,11 +81,12 @@ def transported_tangents(n: np.ndarray, previous: np.ndarray | None
     picks its axis by the smallest component of n, which on a floor is a tie
     between the gradient's rounding-level x and y (1e-14), so the basis can
     turn by 90 deg between two linearisations at the same pose, and the
-    warm-started forces no longer balance (0.9-10 N on a suite pivot,
+    warm-started forces no longer balance (0.6-10 N on a suite pivot,
     measured). Here ``previous`` is projected onto the new tangent plane; a
-    new point (None), or one whose old t1 lies within 25 deg of the new
-    normal, takes the axis least aligned with n rounded to 1e-9 (a tie goes
-    to the first axis whatever the rounding). ``StocsConfig.keep_tangents``
+    new point (None), or one whose old t1 lies within 24 deg of the new
+    normal (projection shorter than 0.4), takes the axis least aligned
+    with n rounded to 1e-9 (a tie goes to the first axis whatever the
+    rounding). ``StocsConfig.keep_tangents``
     selects this rule.
 
     Parameters
